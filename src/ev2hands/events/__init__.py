@@ -1,0 +1,26 @@
+"""Event streams in, event clouds out: readers, windows, representations, augmentations."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from .stream import EventStream
+
+_EXPORTS = {
+    "read_events": "readers",
+    "iter_event_chunks": "readers",
+    "iter_windows": "windows",
+    "window_bounds": "windows",
+    "event_cloud": "representations",
+    "raw_points": "representations",
+    "lnes": "representations",
+}
+
+__all__ = sorted([*_EXPORTS, "EventStream"])
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

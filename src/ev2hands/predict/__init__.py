@@ -1,0 +1,1 @@
+"""ev2hands.predict."""
