@@ -1,1 +1,22 @@
-"""ev2hands.synth."""
+"""Synthetic two-hand event data engine: motion, scene, renderer, event simulator, dataset writer."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "simulate_events": "esim",
+    "simulate_events_reference": "esim",
+    "EventSimulator": "esim",
+    "PinholeCamera": "camera",
+    "rasterize": "raster",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
