@@ -1,0 +1,623 @@
+"""ESIM-style event simulator on log-intensity frames (numba kernel + numpy reference).
+
+Model (per pixel, see ``docs/event_simulator.md``):
+
+* The reference level ``r`` is initialised from the first frame; the first frame emits no events.
+* For consecutive frames ``(t0, L0) → (t1, L1)`` the polarity is **the sign of ``L1 − L0``** (ESIM,
+  ``rpg_esim``), not the sign of ``L1 − r`` (``esim_torch``). Levels ``c = r ± k·C`` are crossed while they
+  lie in ``(L0, L1]`` (ON) or ``[L1, L0)`` (OFF); each crossing is one event stamped by linear interpolation
+  ``t = t0 + (c − L0)(t1 − t0)/(L1 − L0)`` (float64, rounded half up to integer µs, clamped to
+  ``[t0 + 1, t1]``), and ``r`` moves to ``c``. Several events per pixel and frame pair are normal.
+* Refractory period: an event less than ``refractory_us`` after the pixel's last emitted event is dropped,
+  **but the reference still moves** (as in ESIM).
+* Threshold mismatch: ``C±`` per pixel ``= max(0.01, C± + σ·N(0, 1))``, a fixed pattern drawn once from
+  ``seed`` (v2e style; independent draws for ON and OFF).
+* Shot noise (``shot_noise_hz`` per pixel, ON/OFF with equal probability) and leak events
+  (``leak_hz`` per pixel, ON) are Poisson processes, uniform in time over each frame interval. They bypass
+  the refractory filter and do not move the reference (a leak drift of one ON step followed by its ON
+  event leaves the reference where it was).
+* Labels: an event at ``t`` in ``(t0, t1]`` gets its pixel's label from the frame nearer in time
+  (``t0``'s map if ``2 (t − t0) <= t1 − t0``, else ``t1``'s).
+
+Output: a structured array ``x`` uint16, ``y`` uint16, ``t`` int64 µs, ``p`` int8 (±1) and, with labels,
+``label`` uint8, sorted by ``t`` (stable; ties ordered by pixel index ``y·W + x``, then signal before noise).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "EVENT_DTYPE",
+    "LABELED_EVENT_DTYPE",
+    "MIN_THRESHOLD",
+    "EventSimulator",
+    "draw_thresholds",
+    "simulate_events",
+    "simulate_events_reference",
+]
+
+EVENT_DTYPE = np.dtype([("x", np.uint16), ("y", np.uint16), ("t", np.int64), ("p", np.int8)])
+LABELED_EVENT_DTYPE = np.dtype(
+    [("x", np.uint16), ("y", np.uint16), ("t", np.int64), ("p", np.int8), ("label", np.uint8)]
+)
+MIN_THRESHOLD = 0.01
+"""Lower clamp of per-pixel contrast thresholds (log units)."""
+
+_NO_EVENT = np.iinfo(np.int64).min
+_SOURCE_SIGNAL, _SOURCE_NOISE = 0, 1
+
+
+def draw_thresholds(
+    height: int, width: int, threshold_pos: float, threshold_neg: float, threshold_sigma: float, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel contrast thresholds ``(H·W,)`` float64 for ON and OFF (fixed pattern, clamped ≥ 0.01).
+
+    With ``threshold_sigma == 0`` both are constant maps equal to the nominal thresholds.
+    """
+    npix = height * width
+    if threshold_sigma == 0.0:
+        return np.full(npix, float(threshold_pos)), np.full(npix, float(threshold_neg))
+    rng = np.random.default_rng([int(seed), 0])
+    c_pos = np.maximum(MIN_THRESHOLD, threshold_pos + threshold_sigma * rng.standard_normal(npix))
+    c_neg = np.maximum(MIN_THRESHOLD, threshold_neg + threshold_sigma * rng.standard_normal(npix))
+    return c_pos, c_neg
+
+
+@njit(cache=True)
+def _grow(pix, t, p, lab, capacity):  # type: ignore[no-untyped-def]
+    new_pix = np.empty(capacity, dtype=np.int32)
+    new_t = np.empty(capacity, dtype=np.int64)
+    new_p = np.empty(capacity, dtype=np.int8)
+    new_lab = np.empty(capacity, dtype=np.uint8)
+    n = pix.shape[0]
+    new_pix[:n] = pix
+    new_t[:n] = t
+    new_p[:n] = p
+    new_lab[:n] = lab
+    return new_pix, new_t, new_p, new_lab
+
+
+@njit(cache=True)
+def _sort_segment(pix, t, p, lab, start, stop, t0, dt):  # type: ignore[no-untyped-def]
+    """Stable sort of events[start:stop] by t (they were emitted in pixel order)."""
+    count = stop - start
+    if count < 2:
+        return
+    if dt <= 8 * count + 65536:
+        # counting sort on the µs offset in [1, dt]
+        bins = np.zeros(dt + 2, dtype=np.int64)
+        for i in range(start, stop):
+            bins[t[i] - t0 + 1] += 1
+        for b in range(1, dt + 2):
+            bins[b] += bins[b - 1]
+        order = np.empty(count, dtype=np.int64)
+        for i in range(start, stop):
+            off = t[i] - t0
+            order[bins[off]] = i
+            bins[off] += 1
+    else:
+        order = np.argsort(t[start:stop], kind="mergesort") + start
+    pix_s = pix[order]
+    t_s = t[order]
+    p_s = p[order]
+    lab_s = lab[order]
+    pix[start:stop] = pix_s
+    t[start:stop] = t_s
+    p[start:stop] = p_s
+    lab[start:stop] = lab_s
+
+
+@njit(cache=True)
+def _esim_kernel(
+    frames,
+    t_us,
+    prev,
+    t_prev,
+    reference,
+    last_t,
+    c_pos,
+    c_neg,
+    per_pixel_thresholds,
+    refractory_us,
+    labels,
+    prev_labels,
+    use_labels,
+    capacity,
+):  # type: ignore[no-untyped-def]
+    """Simulate K frame pairs; updates ``prev``, ``reference``, ``last_t``, ``prev_labels`` in place.
+
+    frames (K, N) float, t_us (K,) int64, prev (N,) float64 (frame before frames[0]) at time t_prev.
+    Returns (pix int32, t int64, p int8, label uint8, pair_end (K,) int64), each pair sorted by t.
+    """
+    num_pairs, npix = frames.shape
+    pix_out = np.empty(capacity, dtype=np.int32)
+    t_out = np.empty(capacity, dtype=np.int64)
+    p_out = np.empty(capacity, dtype=np.int8)
+    lab_out = np.empty(capacity, dtype=np.uint8)
+    pair_end = np.empty(num_pairs, dtype=np.int64)
+    n = 0
+    t0 = t_prev
+    for k in range(num_pairs):
+        t1 = t_us[k]
+        dt = t1 - t0
+        dtf = float(dt)
+        start = n
+        for i in range(npix):
+            if k == 0:
+                l0 = prev[i]
+            else:
+                l0 = float(frames[k - 1, i])
+            l1 = float(frames[k, i])
+            if l1 == l0:
+                continue
+            d = l1 - l0
+            r = reference[i]
+            j = i if per_pixel_thresholds else 0
+            if d > 0.0:
+                step = c_pos[j]
+                pol = 1
+            else:
+                step = -c_neg[j]
+                pol = -1
+            c = r + step
+            while (c > l0 and c <= l1) if pol > 0 else (c < l0 and c >= l1):
+                off = np.int64(np.floor((c - l0) * dtf / d + 0.5))
+                if off < 1:
+                    off = 1
+                elif off > dt:
+                    off = dt
+                te = t0 + off
+                last = last_t[i]
+                if last == _NO_EVENT or te - last >= refractory_us:
+                    if n >= pix_out.shape[0]:
+                        pix_out, t_out, p_out, lab_out = _grow(
+                            pix_out[:n], t_out[:n], p_out[:n], lab_out[:n], 2 * pix_out.shape[0] + 1024
+                        )
+                    pix_out[n] = i
+                    t_out[n] = te
+                    p_out[n] = pol
+                    if use_labels:
+                        lab_out[n] = prev_labels[i] if 2 * off <= dt else labels[k, i]
+                    else:
+                        lab_out[n] = 0
+                    n += 1
+                    last_t[i] = te
+                r = c
+                c = r + step
+            reference[i] = r
+        _sort_segment(pix_out, t_out, p_out, lab_out, start, n, t0, dt)
+        pair_end[k] = n
+        if use_labels:
+            prev_labels[:] = labels[k]
+        t0 = t1
+    for i in range(npix):
+        prev[i] = float(frames[num_pairs - 1, i])
+    return pix_out[:n], t_out[:n], p_out[:n], lab_out[:n], pair_end
+
+
+def _noise_for_pair(
+    rng: np.random.Generator, npix: int, t0: int, t1: int, shot_noise_hz: float, leak_hz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Shot + leak events of one frame interval (t0, t1]: (pix int64, t int64, p int8), unsorted."""
+    dt = t1 - t0
+    seconds = dt * 1e-6
+    pix, times, pols = [], [], []
+    if shot_noise_hz > 0.0:
+        count = int(rng.poisson(shot_noise_hz * npix * seconds))
+        pix.append(rng.integers(0, npix, count))
+        times.append(t0 + rng.integers(1, dt + 1, count))
+        pols.append((2 * rng.integers(0, 2, count) - 1).astype(np.int8))
+    if leak_hz > 0.0:
+        count = int(rng.poisson(leak_hz * npix * seconds))
+        pix.append(rng.integers(0, npix, count))
+        times.append(t0 + rng.integers(1, dt + 1, count))
+        pols.append(np.ones(count, dtype=np.int8))
+    if not pix:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int8)
+    return np.concatenate(pix), np.concatenate(times), np.concatenate(pols)
+
+
+def _pack(pix: np.ndarray, t: np.ndarray, p: np.ndarray, lab: np.ndarray | None, width: int) -> np.ndarray:
+    out = np.empty(len(t), dtype=EVENT_DTYPE if lab is None else LABELED_EVENT_DTYPE)
+    out["x"] = pix % width
+    out["y"] = pix // width
+    out["t"] = t
+    out["p"] = p
+    if lab is not None:
+        out["label"] = lab
+    return out
+
+
+def _check_params(
+    threshold_pos: float,
+    threshold_neg: float,
+    refractory_us: int,
+    threshold_sigma: float,
+    shot_noise_hz: float,
+    leak_hz: float,
+) -> None:
+    for name, value in (("threshold_pos", threshold_pos), ("threshold_neg", threshold_neg)):
+        if not (np.isfinite(value) and value >= MIN_THRESHOLD):
+            raise ValueError(f"'{name}' must be a finite contrast threshold >= {MIN_THRESHOLD}, got {value}")
+    for name, value in (
+        ("threshold_sigma", threshold_sigma),
+        ("shot_noise_hz", shot_noise_hz),
+        ("leak_hz", leak_hz),
+    ):
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"'{name}' must be finite and >= 0, got {value}")
+    if int(refractory_us) != refractory_us or refractory_us < 0:
+        raise ValueError(f"'refractory_us' must be a non-negative integer (µs), got {refractory_us}")
+
+
+class EventSimulator:
+    """Stateful, incremental ESIM simulator for an ``H × W`` sensor (memory bounded by one frame).
+
+    Usage: ``sim.reset(L0, t0)``, then ``events = sim.step(L1, t1)`` (or ``step_many``) for each new frame;
+    the events of interval ``(t_prev, t]`` come back sorted by time. Label maps, if given at ``reset``,
+    must be given with every later frame and add a ``label`` field. Parameters as in :func:`simulate_events`.
+    """
+
+    def __init__(
+        self,
+        height: int,
+        width: int,
+        threshold_pos: float = 0.4,
+        threshold_neg: float = 0.4,
+        refractory_us: int = 0,
+        threshold_sigma: float = 0.0,
+        shot_noise_hz: float = 0.0,
+        leak_hz: float = 0.0,
+        seed: int = 0,
+    ) -> None:
+        if int(height) != height or int(width) != width or height <= 0 or width <= 0:
+            raise ValueError(
+                f"EventSimulator: 'height'/'width' must be positive integers, got {height}x{width}"
+            )
+        _check_params(threshold_pos, threshold_neg, refractory_us, threshold_sigma, shot_noise_hz, leak_hz)
+        self.height, self.width = int(height), int(width)
+        self.threshold_pos, self.threshold_neg = float(threshold_pos), float(threshold_neg)
+        self.refractory_us = int(refractory_us)
+        self.threshold_sigma = float(threshold_sigma)
+        self.shot_noise_hz, self.leak_hz = float(shot_noise_hz), float(leak_hz)
+        self.seed = int(seed)
+        self.c_pos, self.c_neg = draw_thresholds(
+            self.height, self.width, self.threshold_pos, self.threshold_neg, self.threshold_sigma, self.seed
+        )
+        self._per_pixel = self.threshold_sigma > 0.0
+        self._noise = self.shot_noise_hz > 0.0 or self.leak_hz > 0.0
+        self._capacity = 4096
+        self._prev: np.ndarray | None = None
+        self._t_prev = 0
+        self._reference = np.zeros(0)
+        self._last_t = np.zeros(0, dtype=np.int64)
+        self._prev_labels: np.ndarray | None = None
+        self._rng = np.random.default_rng([self.seed, 1])
+
+    @property
+    def time_us(self) -> int:
+        """Timestamp of the last frame fed (µs)."""
+        self._require_reset()
+        return self._t_prev
+
+    @property
+    def reference(self) -> np.ndarray:
+        """Copy of the per-pixel reference levels ``(H, W)`` float64."""
+        self._require_reset()
+        return self._reference.reshape(self.height, self.width).copy()
+
+    @property
+    def with_labels(self) -> bool:
+        return self._prev_labels is not None
+
+    def _require_reset(self) -> None:
+        if self._prev is None:
+            raise ValueError("EventSimulator: call reset(log_frame, t_us) before step()")
+
+    def _check_frames(self, frames: np.ndarray, name: str) -> np.ndarray:
+        arr = np.asarray(frames)
+        if arr.ndim != 3 or arr.shape[1:] != (self.height, self.width):
+            raise ValueError(f"'{name}' must have shape (T, {self.height}, {self.width}), got {arr.shape}")
+        if not np.issubdtype(arr.dtype, np.floating):
+            raise ValueError(f"'{name}' must be a float array of log intensities, got dtype {arr.dtype}")
+        if arr.dtype not in (np.float32, np.float64):
+            arr = arr.astype(np.float64)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"'{name}' contains NaN or inf")
+        return np.ascontiguousarray(arr).reshape(arr.shape[0], -1)
+
+    def _check_labels(self, labels: np.ndarray | None, count: int) -> np.ndarray | None:
+        if labels is None:
+            return None
+        lab = np.asarray(labels)
+        if lab.shape != (count, self.height, self.width):
+            raise ValueError(
+                f"'labels' must have shape ({count}, {self.height}, {self.width}), got {lab.shape}"
+            )
+        if lab.dtype != np.uint8:
+            if not np.issubdtype(lab.dtype, np.integer) or lab.min() < 0 or lab.max() > 255:
+                raise ValueError(f"'labels' must be uint8 class ids, got dtype {lab.dtype}")
+            lab = lab.astype(np.uint8)
+        return np.ascontiguousarray(lab).reshape(count, -1)
+
+    def reset(
+        self,
+        log_frame: np.ndarray,
+        t_us: int,
+        labels: np.ndarray | None = None,
+        reference: np.ndarray | None = None,
+    ) -> None:
+        """Start a sequence: the reference levels become ``log_frame`` ``(H, W)`` (or ``reference`` if given).
+
+        No events are emitted for this frame. ``labels`` ``(H, W)`` uint8 switches label output on.
+        The threshold pattern is kept; the noise random stream restarts from ``seed``.
+        """
+        frame = self._check_frames(np.asarray(log_frame)[None], "log_frame")[0]
+        self._prev = frame.astype(np.float64)
+        if reference is None:
+            self._reference = self._prev.copy()
+        else:
+            ref = self._check_frames(np.asarray(reference)[None], "reference")[0]
+            self._reference = ref.astype(np.float64)
+        self._t_prev = int(t_us)
+        self._last_t = np.full(self.height * self.width, _NO_EVENT, dtype=np.int64)
+        lab = self._check_labels(None if labels is None else np.asarray(labels)[None], 1)
+        self._prev_labels = None if lab is None else lab[0].copy()
+        self._rng = np.random.default_rng([self.seed, 1])
+
+    def step(self, log_frame: np.ndarray, t_us: int, labels: np.ndarray | None = None) -> np.ndarray:
+        """Feed one frame ``(H, W)`` at ``t_us``; returns the events in ``(previous t, t_us]``."""
+        return self.step_many(
+            np.asarray(log_frame)[None],
+            np.asarray([t_us]),
+            None if labels is None else np.asarray(labels)[None],
+        )
+
+    def step_many(
+        self, log_frames: np.ndarray, t_us: np.ndarray, labels: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Feed frames ``(K, H, W)`` at strictly increasing ``t_us`` ``(K,)``; returns their events."""
+        self._require_reset()
+        frames = self._check_frames(log_frames, "log_intensity")
+        times = np.asarray(t_us)
+        if times.shape != (frames.shape[0],) or not np.issubdtype(times.dtype, np.integer):
+            raise ValueError(
+                f"'t_us' must be an integer array of shape ({frames.shape[0]},), got "
+                f"{times.shape} {times.dtype}"
+            )
+        times = times.astype(np.int64)
+        if len(times) == 0:
+            return _pack(
+                np.zeros(0, np.int64),
+                np.zeros(0, np.int64),
+                np.zeros(0, np.int8),
+                np.zeros(0, np.uint8) if self.with_labels else None,
+                self.width,
+            )
+        if times[0] <= self._t_prev or np.any(np.diff(times) <= 0):
+            raise ValueError(
+                f"'t_us' must be strictly increasing and after the previous frame "
+                f"({self._t_prev} µs), got {times[:5].tolist()}..."
+            )
+        lab = self._check_labels(labels, frames.shape[0])
+        if (lab is None) != (self._prev_labels is None):
+            raise ValueError("'labels' must be given with every frame if and only if given at reset()")
+        use_labels = lab is not None
+        prev_labels = self._prev_labels if use_labels else np.zeros(1, np.uint8)
+        prev_labels_before = prev_labels.copy() if (use_labels and self._noise) else None
+        t_prev_before = self._t_prev
+        pix, t, p, label, _pair_end = _esim_kernel(
+            frames,
+            times,
+            self._prev,
+            np.int64(self._t_prev),
+            self._reference,
+            self._last_t,
+            self.c_pos,
+            self.c_neg,
+            self._per_pixel,
+            np.int64(self.refractory_us),
+            lab if use_labels else np.zeros((1, 1), np.uint8),
+            prev_labels,
+            use_labels,
+            self._capacity,
+        )
+        self._capacity = max(self._capacity, min(len(t) // max(len(times), 1) * 2 + 1024, 1 << 24))
+        self._t_prev = int(times[-1])
+        if self._noise:
+            pix, t, p, label = self._add_noise(
+                pix, t, p, label, times, t_prev_before, lab, prev_labels_before
+            )
+        return _pack(pix, t, p, label if use_labels else None, self.width)
+
+    def _add_noise(self, pix, t, p, label, times, t_prev, lab, prev_labels):  # type: ignore[no-untyped-def]
+        npix = self.height * self.width
+        parts_pix, parts_t, parts_p, parts_lab = [pix.astype(np.int64)], [t], [p], [label]
+        t0 = t_prev
+        for k, t1 in enumerate(times.tolist()):
+            n_pix, n_t, n_p = _noise_for_pair(self._rng, npix, t0, t1, self.shot_noise_hz, self.leak_hz)
+            if lab is not None:
+                before = prev_labels if k == 0 else lab[k - 1]
+                n_lab = np.where(2 * (n_t - t0) <= t1 - t0, before[n_pix], lab[k][n_pix])
+            else:
+                n_lab = np.zeros(len(n_t), np.uint8)
+            parts_pix.append(n_pix)
+            parts_t.append(n_t)
+            parts_p.append(n_p)
+            parts_lab.append(n_lab.astype(np.uint8))
+            t0 = t1
+        source = np.concatenate(
+            [
+                np.full(len(x), _SOURCE_SIGNAL if i == 0 else _SOURCE_NOISE, np.int8)
+                for i, x in enumerate(parts_t)
+            ]
+        )
+        all_pix = np.concatenate(parts_pix)
+        all_t = np.concatenate(parts_t)
+        order = np.lexsort((source, all_pix, all_t))
+        return (
+            all_pix[order],
+            all_t[order],
+            np.concatenate(parts_p)[order],
+            np.concatenate(parts_lab)[order],
+        )
+
+
+def _check_video(log_intensity: np.ndarray, t_us: np.ndarray, labels: np.ndarray | None):  # type: ignore[no-untyped-def]
+    video = np.asarray(log_intensity)
+    if video.ndim != 3 or min(video.shape) < 1:
+        raise ValueError(f"'log_intensity' must have shape (T, H, W) with T >= 1, got {video.shape}")
+    times = np.asarray(t_us)
+    if times.shape != (video.shape[0],) or not np.issubdtype(times.dtype, np.integer):
+        raise ValueError(
+            f"'t_us' must be an integer array of shape ({video.shape[0]},), got {times.shape} {times.dtype}"
+        )
+    if labels is not None and np.asarray(labels).shape != video.shape:
+        raise ValueError(
+            f"'labels' must have the shape of 'log_intensity' {video.shape}, got {np.asarray(labels).shape}"
+        )
+    return video, times.astype(np.int64)
+
+
+def simulate_events(
+    log_intensity: np.ndarray,
+    t_us: np.ndarray,
+    threshold_pos: float = 0.4,
+    threshold_neg: float = 0.4,
+    refractory_us: int = 0,
+    threshold_sigma: float = 0.0,
+    shot_noise_hz: float = 0.0,
+    leak_hz: float = 0.0,
+    labels: np.ndarray | None = None,
+    seed: int = 0,
+) -> np.ndarray:
+    """Simulate a DVS on a log-intensity video (numba kernel).
+
+    Args:
+        log_intensity: ``(T, H, W)`` float32/float64 log intensity, e.g. from ``color.log_intensity``.
+        t_us: ``(T,)`` int64 strictly increasing frame timestamps in µs.
+        threshold_pos, threshold_neg: nominal ON / OFF contrast thresholds (log units).
+        refractory_us: refractory period in µs (0 = off).
+        threshold_sigma: std of the fixed per-pixel threshold pattern (0 = off).
+        shot_noise_hz, leak_hz: per-pixel noise event rates (0 = off).
+        labels: optional ``(T, H, W)`` uint8 label maps; adds the ``label`` field.
+        seed: seeds the threshold pattern and the noise.
+
+    Returns:
+        Structured array (:data:`EVENT_DTYPE` or :data:`LABELED_EVENT_DTYPE`) sorted by ``t``.
+    """
+    video, times = _check_video(log_intensity, t_us, labels)
+    sim = EventSimulator(
+        video.shape[1],
+        video.shape[2],
+        threshold_pos,
+        threshold_neg,
+        refractory_us,
+        threshold_sigma,
+        shot_noise_hz,
+        leak_hz,
+        seed,
+    )
+    lab = None if labels is None else np.asarray(labels)
+    sim.reset(video[0], int(times[0]), None if lab is None else lab[0])
+    chunks = []
+    chunk = 256
+    for start in range(1, video.shape[0], chunk):
+        stop = min(start + chunk, video.shape[0])
+        chunks.append(
+            sim.step_many(video[start:stop], times[start:stop], None if lab is None else lab[start:stop])
+        )
+    if not chunks:
+        return np.zeros(0, dtype=EVENT_DTYPE if lab is None else LABELED_EVENT_DTYPE)
+    return chunks[0] if len(chunks) == 1 else np.concatenate(chunks)
+
+
+def simulate_events_reference(
+    log_intensity: np.ndarray,
+    t_us: np.ndarray,
+    threshold_pos: float = 0.4,
+    threshold_neg: float = 0.4,
+    refractory_us: int = 0,
+    threshold_sigma: float = 0.0,
+    shot_noise_hz: float = 0.0,
+    leak_hz: float = 0.0,
+    labels: np.ndarray | None = None,
+    seed: int = 0,
+) -> np.ndarray:
+    """Slow, plain numpy implementation of :func:`simulate_events` (same semantics and output), for tests.
+
+    Loops over frame pairs and crossing index; vectorised over pixels only.
+    """
+    _check_params(threshold_pos, threshold_neg, refractory_us, threshold_sigma, shot_noise_hz, leak_hz)
+    video, times = _check_video(log_intensity, t_us, labels)
+    num_frames, height, width = video.shape
+    if np.any(np.diff(times) <= 0):
+        raise ValueError("'t_us' must be strictly increasing")
+    npix = height * width
+    frames = video.reshape(num_frames, npix).astype(np.float64)
+    label_maps = None if labels is None else np.asarray(labels).reshape(num_frames, npix).astype(np.uint8)
+    c_pos, c_neg = draw_thresholds(height, width, threshold_pos, threshold_neg, threshold_sigma, seed)
+    rng = np.random.default_rng([int(seed), 1])
+    reference = frames[0].copy()
+    last_t = np.full(npix, _NO_EVENT, dtype=np.int64)
+    pixel_index = np.arange(npix)
+    all_pix, all_t, all_p, all_lab, all_src = [], [], [], [], []
+    for k in range(1, num_frames):
+        t0, t1 = int(times[k - 1]), int(times[k])
+        dt = t1 - t0
+        l0, l1 = frames[k - 1], frames[k]
+        d = l1 - l0
+        rising = d > 0
+        step = np.where(rising, c_pos, -c_neg)
+        active = d != 0
+        crossing = reference + step
+        while True:
+            in_range = np.where(
+                rising, (crossing > l0) & (crossing <= l1), (crossing < l0) & (crossing >= l1)
+            )
+            active &= in_range
+            if not active.any():
+                break
+            idx = pixel_index[active]
+            c = crossing[idx]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                off = np.floor((c - l0[idx]) * float(dt) / d[idx] + 0.5).astype(np.int64)
+            off = np.clip(off, 1, dt)
+            te = t0 + off
+            last = last_t[idx]
+            emit = (last == _NO_EVENT) | (te - last >= refractory_us)
+            idx_e, te_e = idx[emit], te[emit]
+            last_t[idx_e] = te_e
+            all_pix.append(idx_e)
+            all_t.append(te_e)
+            all_p.append(np.where(rising[idx_e], 1, -1).astype(np.int8))
+            all_src.append(np.zeros(len(idx_e), np.int8))
+            if label_maps is not None:
+                near_prev = 2 * off[emit] <= dt
+                all_lab.append(np.where(near_prev, label_maps[k - 1][idx_e], label_maps[k][idx_e]))
+            reference[idx] = c
+            crossing[idx] = c + step[idx]
+        if shot_noise_hz > 0.0 or leak_hz > 0.0:
+            n_pix, n_t, n_p = _noise_for_pair(rng, npix, t0, t1, shot_noise_hz, leak_hz)
+            all_pix.append(n_pix)
+            all_t.append(n_t)
+            all_p.append(n_p)
+            all_src.append(np.ones(len(n_t), np.int8))
+            if label_maps is not None:
+                all_lab.append(np.where(2 * (n_t - t0) <= dt, label_maps[k - 1][n_pix], label_maps[k][n_pix]))
+    if not all_t:
+        return _pack(
+            np.zeros(0, np.int64),
+            np.zeros(0, np.int64),
+            np.zeros(0, np.int8),
+            None if label_maps is None else np.zeros(0, np.uint8),
+            width,
+        )
+    pix = np.concatenate(all_pix)
+    t = np.concatenate(all_t)
+    src = np.concatenate(all_src)
+    order = np.lexsort((src, pix, t))
+    lab = None if label_maps is None else np.concatenate(all_lab).astype(np.uint8)[order]
+    return _pack(pix[order], t[order], np.concatenate(all_p)[order], lab, width)
