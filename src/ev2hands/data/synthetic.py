@@ -1,0 +1,329 @@
+"""Dataset over the synthetic HDF5 shards written by ``ev2hands.generate`` (layout: docs/architecture.md)."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from ev2hands.events.stream import EventStream
+
+from .encode import check_representation, encode_window
+from .targets import project_joints, zero_missing_hands
+from .windows import WindowIndex, item_seed, sequence_windows
+
+__all__ = ["DatasetNotFoundError", "SyntheticEventsDataset", "generate_command", "load_manifest"]
+
+MANIFEST_NAME = "manifest.json"
+FORMAT_NAME = "ev2hands-synthetic"
+FORMAT_VERSION = 1
+EVENT_FIELDS = ("x", "y", "t", "p", "label")
+GT_FIELDS = ("t", "joints", "present", "global_orient", "hand_pose", "betas", "transl", "action", "sequence")
+
+#: ``augment(stream, rng) -> stream``: a training-time augmentation of a window's raw events.
+Augment = Callable[[EventStream, np.random.Generator], EventStream]
+
+
+class DatasetNotFoundError(FileNotFoundError):
+    """The dataset folder or its ``manifest.json`` does not exist."""
+
+
+def generate_command(root: str | os.PathLike[str], size: str = "quick") -> str:
+    """The command that writes a synthetic dataset into ``root``."""
+    return f"python -m ev2hands.generate size={size} output_dir={Path(root)}"
+
+
+def load_manifest(root: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read and check ``root/manifest.json``.
+
+    Raises :class:`DatasetNotFoundError` (with the generate command) when it does not exist.
+    """
+    root = Path(root)
+    path = root / MANIFEST_NAME
+    if not path.is_file():
+        raise DatasetNotFoundError(
+            f"no synthetic dataset at {root}: {path} does not exist. Generate one with:\n"
+            f"    {generate_command(root)}"
+        )
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from exc
+    if manifest.get("format") != FORMAT_NAME:
+        raise ValueError(f"{path}: field 'format' must be {FORMAT_NAME!r}, got {manifest.get('format')!r}")
+    if manifest.get("format_version") != FORMAT_VERSION:
+        raise ValueError(
+            f"{path}: field 'format_version' must be {FORMAT_VERSION}, got {manifest.get('format_version')!r}"
+        )
+    if not isinstance(manifest.get("splits"), dict):
+        raise ValueError(f"{path}: field 'splits' must map split names to lists of shard files")
+    return manifest
+
+
+@dataclass(frozen=True)
+class _ShardInfo:
+    file: str
+    K: np.ndarray
+    width: int
+    height: int
+    sequence_id: np.ndarray  # (S,) value of gt/sequence of each sequence
+    sequence_action: np.ndarray  # (S,)
+    sequence_subject: np.ndarray  # (S,)
+
+
+class SyntheticEventsDataset(Dataset):
+    """Windows of the synthetic shards of one split, each encoded with its targets at the window's end.
+
+    ``__getitem__(i)`` is a pure function of ``(i, seed)`` (plus the epoch when ``train=True``): no internal
+    state, no dependence on worker count or access order. HDF5 files are opened lazily in the process that
+    reads them and are never part of the pickled state, so any ``num_workers`` and fork/spawn work.
+
+    Target of a window: the last GT sample at or before ``t_end_us`` within the window's sequence (GT is at
+    ≥ 1 kHz, so at most one GT period old; the sequence's first sample if the window ends before it).
+
+    Args:
+        root: dataset folder with ``manifest.json``.
+        split: a split named in the manifest (``train``, ``val``, ``test``).
+        representation: ``"ec"`` (event cloud ``(M, 5)``), ``"raw"`` (points ``(M, 4)``) or ``"lnes"``
+            (image ``(2, H, W)`` over the ``lnes_window_us`` before the window's end).
+        window: ``"time"`` (``window_us`` every ``stride_us``, extended to ``min_events``) or ``"count"``
+            (``count`` events every ``count_stride`` events, default ``count``).
+        num_points, counts: ``M`` and the EC count channels (``"raw"`` or ``"normalized"``).
+        augment: ``augment(stream, rng) -> stream`` applied to the raw events when ``train=True``.
+        seed: base seed; item ``i`` uses ``item_seed(seed, i)`` in evaluation and
+            ``item_seed(seed, i, epoch)`` in training (see :meth:`set_epoch`).
+    """
+
+    def __init__(
+        self,
+        root: str | os.PathLike[str],
+        split: str,
+        representation: str = "ec",
+        window: str = "time",
+        window_us: int = 2000,
+        stride_us: int = 1000,
+        min_events: int | None = None,
+        count: int = 2048,
+        num_points: int = 2048,
+        counts: str = "raw",
+        augment: Augment | None = None,
+        seed: int = 0,
+        train: bool = False,
+        count_stride: int | None = None,
+        lnes_window_us: int = 100_000,
+    ) -> None:
+        check_representation(representation)
+        self.root = Path(root)
+        self.split = split
+        self.representation = representation
+        self.num_points = int(num_points)
+        self.counts = counts
+        self.augment = augment
+        self.seed = int(seed)
+        self.train = bool(train)
+        self.lnes_window_us = int(lnes_window_us)
+        self.epoch = 0
+        self.manifest = load_manifest(self.root)
+        manifest_path = self.root / MANIFEST_NAME
+        splits = self.manifest["splits"]
+        if split not in splits:
+            raise ValueError(f"{manifest_path}: no split {split!r}; available splits: {sorted(splits)}")
+        files = list(splits[split])
+        if not files:
+            raise ValueError(
+                f"{manifest_path}: split {split!r} lists no shards; regenerate with a larger size, e.g.\n"
+                f"    {generate_command(self.root)}"
+            )
+        self.actions: list[str] = list(self.manifest.get("actions", []))
+        self.num_pca_comps = int(self.manifest.get("hand_model", {}).get("num_pca_comps", 0)) or None
+        self.shards: list[_ShardInfo] = []
+        parts: list[WindowIndex] = []
+        for number, name in enumerate(files):
+            info, part = self._index_shard(
+                number, name, window, window_us, stride_us, min_events, count, count_stride
+            )
+            self.shards.append(info)
+            parts.append(part)
+        self.index = WindowIndex.concatenate(parts)
+        if not len(self.index):
+            raise ValueError(f"{manifest_path}: split {split!r} has no non-empty windows in {files}")
+        self._files: dict[int, h5py.File] = {}
+        self._pid = os.getpid()
+
+    @property
+    def num_empty_windows(self) -> int:
+        """Empty windows dropped while building the index."""
+        return self.index.num_empty
+
+    def _index_shard(
+        self,
+        number: int,
+        name: str,
+        window: str,
+        window_us: int,
+        stride_us: int,
+        min_events: int | None,
+        count: int,
+        count_stride: int | None,
+    ) -> tuple[_ShardInfo, WindowIndex]:
+        path = self.root / name
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"{self.root / MANIFEST_NAME}: shard {name!r} of split {self.split!r} is missing ({path})"
+            )
+        with h5py.File(path, "r") as f:
+            for group, fields in (("events", EVENT_FIELDS), ("gt", GT_FIELDS)):
+                for field in fields:
+                    if f"{group}/{field}" not in f:
+                        raise ValueError(f"{path}: dataset '{group}/{field}' is missing")
+            n_events = len(f["events/t"])
+            for field in EVENT_FIELDS:
+                if len(f[f"events/{field}"]) != n_events:
+                    raise ValueError(
+                        f"{path}: 'events/{field}' has {len(f[f'events/{field}'])} entries, "
+                        f"'events/t' has {n_events}"
+                    )
+            n_gt = len(f["gt/t"])
+            for field in GT_FIELDS:
+                if f[f"gt/{field}"].shape[0] != n_gt:
+                    raise ValueError(
+                        f"{path}: 'gt/{field}' has {f[f'gt/{field}'].shape[0]} rows, 'gt/t' has {n_gt}"
+                    )
+            event_offset = np.asarray(f["sequences/event_offset"][:], dtype=np.int64)
+            gt_offset = np.asarray(f["sequences/gt_offset"][:], dtype=np.int64)
+            for label, offsets, total in (
+                ("event_offset", event_offset, n_events),
+                ("gt_offset", gt_offset, n_gt),
+            ):
+                rising = len(offsets) >= 2 and offsets[0] == 0 and offsets[-1] == total
+                if not rising or np.any(np.diff(offsets) < 0):
+                    raise ValueError(
+                        f"{path}: 'sequences/{label}' must rise from 0 to {total}, got {offsets.tolist()[:8]}"
+                    )
+            num_seq = len(event_offset) - 1
+            if len(gt_offset) - 1 != num_seq:
+                raise ValueError(
+                    f"{path}: 'sequences/gt_offset' has {len(gt_offset) - 1} sequences, "
+                    f"'sequences/event_offset' has {num_seq}"
+                )
+            K = np.asarray(f["camera/K"][:], dtype=np.float64)
+            if K.shape != (3, 3):
+                raise ValueError(f"{path}: 'camera/K' must have shape (3, 3), got {K.shape}")
+            width, height = int(f["camera/K"].attrs["width"]), int(f["camera/K"].attrs["height"])
+            t = np.asarray(f["events/t"][:], dtype=np.int64)
+            gt_t = np.asarray(f["gt/t"][:], dtype=np.int64)
+            gt_sequence = np.asarray(f["gt/sequence"][:])
+            actions = np.asarray(f["sequences/action"][:], dtype=np.int64)
+            subjects = (
+                np.asarray(f["sequences/subject"][:], dtype=np.int64)
+                if "sequences/subject" in f
+                else np.zeros(num_seq, np.int64)
+            )
+        parts = []
+        seq_ids = np.full(num_seq, -1, np.int64)
+        for s in range(num_seq):
+            e0, e1, g0, g1 = event_offset[s], event_offset[s + 1], gt_offset[s], gt_offset[s + 1]
+            if g1 == g0:
+                continue
+            seq_ids[s] = gt_sequence[g0]
+            t_seq = t[e0:e1]
+            start, end, t_end, num_empty = sequence_windows(
+                t_seq, window, window_us, stride_us, min_events, count, count_stride
+            )
+            if self.representation == "lnes":
+                lnes_start = np.searchsorted(t_seq, t_end - self.lnes_window_us, side="left")
+                start = np.minimum(start, lnes_start)
+            target = g0 + np.clip(np.searchsorted(gt_t[g0:g1], t_end, side="right") - 1, 0, g1 - g0 - 1)
+            parts.append(
+                WindowIndex(
+                    source=np.full(len(start), number, np.int32),
+                    sequence=np.full(len(start), s, np.int32),
+                    start=e0 + start,
+                    end=e0 + end,
+                    t_end_us=t_end,
+                    target=target,
+                    num_empty=num_empty,
+                )
+            )
+        info = _ShardInfo(name, K, width, height, seq_ids, actions, subjects)
+        return info, WindowIndex.concatenate(parts)
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def set_epoch(self, epoch: int) -> None:
+        """Epoch used for training randomness when an item is asked for by a plain integer index."""
+        self.epoch = int(epoch)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_files"] = {}
+        return state
+
+    def _file(self, number: int) -> h5py.File:
+        if self._pid != os.getpid():
+            self._files = {}
+            self._pid = os.getpid()
+        handle = self._files.get(number)
+        if handle is None:
+            handle = h5py.File(self.root / self.shards[number].file, "r")
+            self._files[number] = handle
+        return handle
+
+    def __getitem__(self, index: int | tuple[int, int]) -> dict[str, Any]:
+        """Item ``index`` (or ``(epoch, index)`` from :class:`~ev2hands.data.datamodules.EpochSampler`)."""
+        epoch, i = (int(index[0]), int(index[1])) if isinstance(index, tuple) else (self.epoch, int(index))
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"index {i} out of range for {len(self)} windows")
+        i %= len(self)
+        number = int(self.index.source[i])
+        seq = int(self.index.sequence[i])
+        s, e, g = int(self.index.start[i]), int(self.index.end[i]), int(self.index.target[i])
+        shard = self.shards[number]
+        f = self._file(number)
+        ev = f["events"]
+        stream = EventStream(
+            x=ev["x"][s:e], y=ev["y"][s:e], t=ev["t"][s:e], p=ev["p"][s:e],
+            width=shard.width, height=shard.height, label=ev["label"][s:e],
+        )  # fmt: skip
+        seed = item_seed(self.seed, i, epoch if self.train else None)
+        if self.train and self.augment is not None:
+            stream = self.augment(stream, np.random.default_rng(seed))
+        events, point_labels = encode_window(
+            stream.x, stream.y, stream.t, stream.p, shard.width, shard.height,
+            representation=self.representation, num_points=self.num_points, counts=self.counts,
+            seed=seed, labels=stream.label, lnes_window_us=self.lnes_window_us,
+            t_end_us=int(self.index.t_end_us[i]),
+        )  # fmt: skip
+        gt = f["gt"]
+        present = np.asarray(gt["present"][g], dtype=bool)
+        hands = zero_missing_hands(
+            {key: gt[key][g] for key in ("global_orient", "hand_pose", "betas", "transl", "joints")}, present
+        )
+        action_id = int(shard.sequence_action[seq])
+        item: dict[str, Any] = {
+            "events": torch.from_numpy(events),
+            **{key: torch.from_numpy(value) for key, value in hands.items()},
+            "present": torch.from_numpy(present.copy()),
+            "joints_2d": torch.from_numpy(project_joints(hands["joints"], shard.K, present)),
+            "K": torch.from_numpy(shard.K.astype(np.float32)),
+            "t_end_us": int(self.index.t_end_us[i]),
+            "index": i,
+            "shard": shard.file,
+            "sequence": int(shard.sequence_id[seq]),
+            "subject": int(shard.sequence_subject[seq]),
+            "action": self.actions[action_id] if 0 <= action_id < len(self.actions) else str(action_id),
+            "has_mano": True,
+            "has_seg": point_labels is not None,
+        }
+        if point_labels is not None:
+            item["point_labels"] = torch.from_numpy(point_labels)
+        return item
