@@ -1,0 +1,192 @@
+"""Numba kernels for triangle–triangle collision detection (sort-and-sweep broad phase + 17-axis SAT).
+
+All kernels work in float64 on one mesh: `vertices (V,3)`, `faces (F,3)` int64.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Projection intervals closer than REL_TOL * |axis| * (local coordinate scale) count as "touching".
+REL_TOL = 1e-10
+
+
+@njit(cache=True, inline="always")
+def _cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=True)
+def _separated_on_axis(
+    ax: float, ay: float, az: float, p: np.ndarray, q: np.ndarray, scale: float, touching_collides: bool
+) -> bool:
+    """Whether the axis separates triangles `p (3,3)` and `q (3,3)` (local coordinates).
+
+    A zero-length axis (parallel edges, degenerate triangle) never separates.
+    """
+    norm2 = ax * ax + ay * ay + az * az
+    if norm2 <= 0.0:
+        return False
+    p0 = ax * p[0, 0] + ay * p[0, 1] + az * p[0, 2]
+    p1 = ax * p[1, 0] + ay * p[1, 1] + az * p[1, 2]
+    p2 = ax * p[2, 0] + ay * p[2, 1] + az * p[2, 2]
+    q0 = ax * q[0, 0] + ay * q[0, 1] + az * q[0, 2]
+    q1 = ax * q[1, 0] + ay * q[1, 1] + az * q[1, 2]
+    q2 = ax * q[2, 0] + ay * q[2, 1] + az * q[2, 2]
+    pmin = min(p0, min(p1, p2))
+    pmax = max(p0, max(p1, p2))
+    qmin = min(q0, min(q1, q2))
+    qmax = max(q0, max(q1, q2))
+    eps = REL_TOL * np.sqrt(norm2) * scale
+    if touching_collides:
+        return pmax < qmin - eps or qmax < pmin - eps
+    return pmax <= qmin + eps or qmax <= pmin + eps
+
+
+@njit(cache=True)
+def triangles_intersect(p: np.ndarray, q: np.ndarray, touching_collides: bool) -> bool:
+    """Exact separating-axis test of two triangles `p (3,3)`, `q (3,3)` in float64.
+
+    Axes: both normals, the 9 edge×edge cross products, and the 6 in-plane edge normals (n×e) that decide
+    the coplanar / parallel-plane case. `touching_collides` decides projections that only touch.
+    """
+    origin = p[0].copy()
+    lp = p - origin
+    lq = q - origin
+    scale = 0.0
+    for r in range(3):
+        for c in range(3):
+            scale = max(scale, abs(lp[r, c]), abs(lq[r, c]))
+    ep = np.empty((3, 3))
+    eq = np.empty((3, 3))
+    for k in range(3):
+        for c in range(3):
+            ep[k, c] = lp[(k + 1) % 3, c] - lp[k, c]
+            eq[k, c] = lq[(k + 1) % 3, c] - lq[k, c]
+    np_x, np_y, np_z = _cross(ep[0, 0], ep[0, 1], ep[0, 2], -ep[2, 0], -ep[2, 1], -ep[2, 2])
+    if _separated_on_axis(np_x, np_y, np_z, lp, lq, scale, touching_collides):
+        return False
+    nq_x, nq_y, nq_z = _cross(eq[0, 0], eq[0, 1], eq[0, 2], -eq[2, 0], -eq[2, 1], -eq[2, 2])
+    if _separated_on_axis(nq_x, nq_y, nq_z, lp, lq, scale, touching_collides):
+        return False
+    for a in range(3):
+        for b in range(3):
+            cx, cy, cz = _cross(ep[a, 0], ep[a, 1], ep[a, 2], eq[b, 0], eq[b, 1], eq[b, 2])
+            # Near-parallel edges give a cross product dominated by rounding: treat it as no axis.
+            len_a = ep[a, 0] ** 2 + ep[a, 1] ** 2 + ep[a, 2] ** 2
+            len_b = eq[b, 0] ** 2 + eq[b, 1] ** 2 + eq[b, 2] ** 2
+            if cx * cx + cy * cy + cz * cz <= 1e-24 * len_a * len_b:
+                continue
+            if _separated_on_axis(cx, cy, cz, lp, lq, scale, touching_collides):
+                return False
+    for k in range(3):
+        cx, cy, cz = _cross(np_x, np_y, np_z, ep[k, 0], ep[k, 1], ep[k, 2])
+        if _separated_on_axis(cx, cy, cz, lp, lq, scale, touching_collides):
+            return False
+        cx, cy, cz = _cross(nq_x, nq_y, nq_z, eq[k, 0], eq[k, 1], eq[k, 2])
+        if _separated_on_axis(cx, cy, cz, lp, lq, scale, touching_collides):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _share_vertex(faces: np.ndarray, i: int, j: int) -> bool:
+    for a in range(3):
+        for b in range(3):
+            if faces[i, a] == faces[j, b]:
+                return True
+    return False
+
+
+@njit(cache=True, nogil=True)
+def collide_mesh(vertices: np.ndarray, faces: np.ndarray, touching_collides: bool) -> np.ndarray:
+    """All intersecting face pairs of one mesh: `(K,2)` int64, `i < j`, sorted, shared-vertex pairs excluded.
+
+    Broad phase: sort-and-sweep of the triangle AABBs along the axis of largest centroid spread.
+    """
+    num_faces = faces.shape[0]
+    lo = np.empty((num_faces, 3))
+    hi = np.empty((num_faces, 3))
+    for f in range(num_faces):
+        for c in range(3):
+            a = vertices[faces[f, 0], c]
+            b = vertices[faces[f, 1], c]
+            d = vertices[faces[f, 2], c]
+            lo[f, c] = min(a, min(b, d))
+            hi[f, c] = max(a, max(b, d))
+    if num_faces == 0:
+        return np.empty((0, 2), dtype=np.int64)
+    best_axis = 0
+    best_spread = -1.0
+    for c in range(3):
+        mean = 0.0
+        for f in range(num_faces):
+            mean += lo[f, c] + hi[f, c]
+        mean /= 2.0 * num_faces
+        var = 0.0
+        for f in range(num_faces):
+            d = 0.5 * (lo[f, c] + hi[f, c]) - mean
+            var += d * d
+        if var > best_spread:
+            best_spread = var
+            best_axis = c
+    scene = 0.0
+    for f in range(num_faces):
+        for c in range(3):
+            scene = max(scene, abs(lo[f, c]), abs(hi[f, c]))
+    pad = 1e-9 * scene
+
+    order = np.argsort(lo[:, best_axis])
+    # Sorted, contiguous copies: the sweep axis first, then the two others.
+    ax1 = (best_axis + 1) % 3
+    ax2 = (best_axis + 2) % 3
+    s_lo0 = np.empty(num_faces)
+    s_hi0 = np.empty(num_faces)
+    s_lo1 = np.empty(num_faces)
+    s_hi1 = np.empty(num_faces)
+    s_lo2 = np.empty(num_faces)
+    s_hi2 = np.empty(num_faces)
+    for k in range(num_faces):
+        f = order[k]
+        s_lo0[k] = lo[f, best_axis] - pad
+        s_hi0[k] = hi[f, best_axis] + pad
+        s_lo1[k] = lo[f, ax1] - pad
+        s_hi1[k] = hi[f, ax1] + pad
+        s_lo2[k] = lo[f, ax2] - pad
+        s_hi2[k] = hi[f, ax2] + pad
+
+    capacity = 1024
+    out = np.empty((capacity, 2), dtype=np.int64)
+    count = 0
+    p = np.empty((3, 3))
+    q = np.empty((3, 3))
+    for a in range(num_faces):
+        fa = order[a]
+        hi0 = s_hi0[a]
+        for b in range(a + 1, num_faces):
+            if s_lo0[b] > hi0:
+                break
+            if s_lo1[b] > s_hi1[a] or s_lo1[a] > s_hi1[b] or s_lo2[b] > s_hi2[a] or s_lo2[a] > s_hi2[b]:
+                continue
+            fb = order[b]
+            if _share_vertex(faces, fa, fb):
+                continue
+            for r in range(3):
+                for c in range(3):
+                    p[r, c] = vertices[faces[fa, r], c]
+                    q[r, c] = vertices[faces[fb, r], c]
+            if not triangles_intersect(p, q, touching_collides):
+                continue
+            if count == capacity:
+                grown = np.empty((2 * capacity, 2), dtype=np.int64)
+                grown[:count] = out[:count]
+                out = grown
+                capacity *= 2
+            out[count, 0] = min(fa, fb)
+            out[count, 1] = max(fa, fb)
+            count += 1
+    result = out[:count]
+    keys = result[:, 0] * num_faces + result[:, 1]
+    sort_idx = np.argsort(keys)
+    return result[sort_idx].copy()
