@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._ec_kernels import NO_CLASS, ec_aggregate, ec_gather
+from ._ec_kernels import NO_CLASS, ec_ragged, ec_sampled
 
 __all__ = [
     "NO_CLASS",
@@ -164,16 +164,16 @@ def event_clouds(
         t_lo, t_hi = np.ascontiguousarray(tw[:, 0]), np.ascontiguousarray(tw[:, 1])
     else:
         t_lo = t_hi = np.zeros(len(starts_a), np.int64)
-    feat, point_label, offsets = ec_aggregate(
+    args = (
         x, y, t_arr, p_arr, lab if has_label else np.zeros(0, np.uint8), has_label, majority,
         starts_a, ends_a, width, height, _pixel_grid(width * height), counts == "normalized",
         t_windows is not None, t_lo, t_hi,
     )
-    num_active = np.diff(offsets)
     if num_points is None:
-        return EventClouds(feat, point_label if has_label else None, num_active, offsets)
-    uniform = _rng(seed).random((len(starts_a), int(num_points)))
-    points, point_labels = ec_gather(feat, point_label, offsets, uniform, has_label)
+        feat, point_label, offsets = ec_ragged(*args)
+        return EventClouds(feat, point_label if has_label else None, np.diff(offsets), offsets)
+    points, point_labels, num_active = ec_sampled(*args, int(num_points), _rng(seed))
+    offsets = np.concatenate([[0], np.cumsum(num_active)]).astype(np.int64)
     return EventClouds(points, point_labels if has_label else None, num_active, offsets)
 
 

@@ -16,6 +16,7 @@ Conventions (see ``docs/event_representations.md``):
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from os import PathLike
@@ -25,7 +26,14 @@ import numpy as np
 
 from .stream import EventStream
 
-__all__ = ["Window", "count_window_bounds", "iter_windows", "window_bounds"]
+__all__ = [
+    "Window",
+    "count_window_bounds",
+    "iter_windows",
+    "iter_windows_from_chunks",
+    "time_window_ends",
+    "window_bounds",
+]
 
 DEFAULT_CHUNK_EVENTS = 1 << 20
 
@@ -141,7 +149,9 @@ def _iter_stream_chunks(path: str | PathLike[str], chunk_events: int) -> Iterato
 
     chunker = getattr(readers, "iter_event_chunks", None)
     if chunker is not None:
-        yield from chunker(path, chunk_events=chunk_events)
+        params = inspect.signature(chunker).parameters
+        size_kw = next((k for k in ("chunk_events", "chunk_size", "max_events") if k in params), None)
+        yield from chunker(path, **({size_kw: chunk_events} if size_kw else {}))
         return
     stream = readers.read_events(path)
     for i in range(0, len(stream), chunk_events):
@@ -202,6 +212,7 @@ def _windows_streamed(
     count: int | None,
     count_stride: int | None,
     skip_empty: bool,
+    stats: dict[str, int] | None = None,
 ) -> Iterator[Window]:
     buf = _Buffer()
     k = 0
@@ -222,6 +233,8 @@ def _windows_streamed(
         if buf.stream is None or t_first is None:
             continue
         s = buf.stream
+        if stats is not None:
+            stats["max_buffered"] = max(stats.get("max_buffered", 0), len(s))
         if count is not None:
             stride = max(count // 2, 1) if count_stride is None else count_stride
             while k * stride + count <= n_seen:
@@ -307,8 +320,14 @@ def iter_windows_from_chunks(
     count: int | None = None,
     skip_empty: bool = False,
     count_stride: int | None = None,
+    stats: dict[str, int] | None = None,
 ) -> Iterator[Window]:
-    """Like :func:`iter_windows` over an iterable of time-ordered chunks (lazy; used for paths and tests)."""
+    """Like :func:`iter_windows` over an iterable of time-ordered chunks (lazy; used for paths and tests).
+
+    ``stats``, if given, receives ``max_buffered``: the most events held at once (buffer incl. new chunk).
+    """
     window_us = _check_positive("window_us", window_us)
     stride_us = _check_positive("stride_us", stride_us)
-    yield from _windows_streamed(chunks, window_us, stride_us, min_events, count, count_stride, skip_empty)
+    yield from _windows_streamed(
+        chunks, window_us, stride_us, min_events, count, count_stride, skip_empty, stats
+    )

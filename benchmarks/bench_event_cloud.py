@@ -1,0 +1,204 @@
+"""Event-cloud (EC) building speed: ev2hands.events vs a per-window implementation of the official algorithm.
+
+Run: ``.venv/bin/python benchmarks/bench_event_cloud.py [--windows 2000] [--repeats 3]``
+
+One core (``NUMBA_NUM_THREADS=1``, BLAS/OpenMP threads 1, torch not imported). Windows are 2048 consecutive
+events (stride 1024) from (a) a synthetic stream of two moving blobs plus background noise on a 346×260
+sensor and (b) the real DAVIS346 recording ``../shared/real_events/davis346_newtons_cradle`` when present.
+Before timing, both implementations are checked to give identical clouds (same seed → same points).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from ev2hands.events.representations import event_cloud, event_clouds  # noqa: E402
+from ev2hands.events.windows import count_window_bounds  # noqa: E402
+
+WIDTH, HEIGHT, NUM_POINTS, WINDOW_EVENTS = 346, 260, 2048, 2048
+REAL_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "real_events"
+REAL_FILE = REAL_DIR / "davis346_newtons_cradle" / "demo-01.aedat4"
+
+
+def official_style_cloud(
+    x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, rng: np.random.Generator,
+    num_points: int = NUM_POINTS, normalize_after_sampling: bool = True,
+) -> np.ndarray:
+    """Baseline: the official ERPC algorithm written straightforwardly for one window.
+
+    ``np.add.at`` on H×W grids (event count, time sum, positive count), ``nonzero`` (raster order), mean time,
+    resampling with replacement to M, normalisation of x, y by W, H and min-max of t to [-1, 1]. The official
+    code normalises t after resampling; ``normalize_after_sampling=False`` normalises over all active pixels
+    (as ev2hands does) so that the two can be compared point for point.
+    """
+    count = np.zeros((HEIGHT, WIDTH), np.int64)
+    tsum = np.zeros((HEIGHT, WIDTH), np.float64)
+    pos = np.zeros((HEIGHT, WIDTH), np.int64)
+    yi, xi = y.astype(np.int64), x.astype(np.int64)
+    np.add.at(count, (yi, xi), 1)
+    np.add.at(tsum, (yi, xi), (t - t[0]).astype(np.float64))
+    np.add.at(pos, (yi, xi), (p > 0).astype(np.int64))
+    py, px = np.nonzero(count)
+    c = count[py, px]
+    points = np.stack(
+        [px.astype(np.float64), py.astype(np.float64), tsum[py, px] / c, pos[py, px], c - pos[py, px]], axis=1
+    )
+    k = len(points)
+    if not normalize_after_sampling:
+        tmin, tmax = points[:, 2].min(), points[:, 2].max()
+    idx = np.minimum((rng.random(num_points) * k).astype(np.int64), k - 1)
+    points = points[idx]
+    if normalize_after_sampling:
+        tmin, tmax = points[:, 2].min(), points[:, 2].max()
+    points[:, 0] = 2.0 * points[:, 0] / WIDTH - 1.0
+    points[:, 1] = 2.0 * points[:, 1] / HEIGHT - 1.0
+    points[:, 2] = 2.0 * (points[:, 2] - tmin) / (tmax - tmin) - 1.0 if tmax > tmin else 0.0
+    return points.astype(np.float32)
+
+
+def synthetic_stream(num_events: int, seed: int = 0) -> tuple[np.ndarray, ...]:
+    """Two blobs (σ = 12 px) circling over the sensor plus 10% uniform noise, ≈1 event/µs."""
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.exponential(1.0, num_events)).astype(np.int64)
+    phase = t * 2e-6 * np.pi
+    blob = rng.integers(0, 2, num_events)
+    cx = np.where(blob == 0, 110 + 50 * np.cos(phase), 236 + 50 * np.cos(-phase))
+    cy = 130 + 60 * np.sin(phase) * np.where(blob == 0, 1, -1)
+    x = np.clip(np.rint(cx + rng.normal(0, 12, num_events)), 0, WIDTH - 1)
+    y = np.clip(np.rint(cy + rng.normal(0, 12, num_events)), 0, HEIGHT - 1)
+    noise = rng.random(num_events) < 0.1
+    x[noise] = rng.integers(0, WIDTH, noise.sum())
+    y[noise] = rng.integers(0, HEIGHT, noise.sum())
+    p = rng.choice(np.array([-1, 1], np.int8), num_events)
+    return x.astype(np.uint16), y.astype(np.uint16), t, p
+
+
+def real_stream() -> tuple[np.ndarray, ...] | None:
+    if not REAL_FILE.is_file():
+        return None
+    try:
+        from ev2hands.events import read_events
+
+        s = read_events(REAL_FILE)
+        return s.x, s.y, s.t, s.p
+    except Exception:  # reader not available: read with dv-processing directly
+        try:
+            import dv_processing as dv
+        except ImportError:
+            return None
+        rec = dv.io.MonoCameraRecording(str(REAL_FILE))
+        parts = []
+        while rec.isRunning():
+            batch = rec.getNextEventBatch()
+            if batch is not None and len(batch):
+                parts.append(batch.numpy())
+        a = np.concatenate(parts)
+        p = np.where(a["polarity"] > 0, 1, -1).astype(np.int8)
+        return a["x"].astype(np.uint16), a["y"].astype(np.uint16), a["timestamp"].astype(np.int64), p
+
+
+def best_time(fn: Callable[[], object], repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def check_identical(x, y, t, p, starts, ends, num_check: int = 50) -> int:
+    """Assert that ev2hands and the baseline give the same points for the same seed; returns #windows."""
+    rng = np.random.default_rng(123)
+    ours = event_clouds(x, y, t, p, starts[:num_check], ends[:num_check], WIDTH, HEIGHT, NUM_POINTS, seed=rng)
+    rng = np.random.default_rng(123)
+    for b in range(min(num_check, len(starts))):
+        s, e = starts[b], ends[b]
+        ref = official_style_cloud(x[s:e], y[s:e], t[s:e], p[s:e], rng, normalize_after_sampling=False)
+        np.testing.assert_allclose(ours.points[b], ref, rtol=0, atol=2e-6)
+    return min(num_check, len(starts))
+
+
+def run(name: str, stream: tuple[np.ndarray, ...], max_windows: int, repeats: int) -> list[tuple]:
+    x, y, t, p = stream
+    starts, ends, _ = count_window_bounds(t, WINDOW_EVENTS, WINDOW_EVENTS // 2)
+    starts, ends = starts[:max_windows], ends[:max_windows]
+    num = len(starts)
+    checked = check_identical(x, y, t, p, starts, ends)
+    active = event_clouds(x, y, t, p, starts, ends, WIDTH, HEIGHT, None).num_active
+
+    def baseline() -> None:
+        rng = np.random.default_rng(0)
+        for s, e in zip(starts, ends):
+            official_style_cloud(x[s:e], y[s:e], t[s:e], p[s:e], rng)
+
+    def batched() -> None:
+        event_clouds(x, y, t, p, starts, ends, WIDTH, HEIGHT, NUM_POINTS, seed=0)
+
+    def per_window() -> None:
+        for b, (s, e) in enumerate(zip(starts, ends)):
+            event_cloud(x[s:e], y[s:e], t[s:e], p[s:e], WIDTH, HEIGHT, NUM_POINTS, seed=b)
+
+    n_base = min(num, 400)
+    base_starts, base_ends = starts, ends
+    starts, ends = base_starts[:n_base], base_ends[:n_base]
+    t_base = best_time(baseline, repeats) / n_base
+    starts, ends = base_starts, base_ends
+    batched()
+    per_window()  # compile / warm up
+    t_batch = best_time(batched, repeats) / num
+    t_single = best_time(per_window, repeats) / num
+    rows = []
+    for label, sec in (
+        ("baseline (official-style, per window)", t_base),
+        ("ev2hands event_clouds (batched)", t_batch),
+        ("ev2hands event_cloud (one call/window)", t_single),
+    ):
+        rows.append((name, label, 1.0 / sec, WINDOW_EVENTS / sec / 1e6, t_base / sec))
+    print(
+        f"[{name}] {num} windows of {WINDOW_EVENTS} events, mean active pixels {active.mean():.0f}, "
+        f"identical clouds checked on {checked} windows"
+    )
+    return rows
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--windows", type=int, default=2000, help="windows per data set (default 2000)")
+    ap.add_argument("--repeats", type=int, default=3, help="repeats, best is reported (default 3)")
+    args = ap.parse_args()
+    print(f"CPU: {cpu_model()}; threads: 1 (NUMBA_NUM_THREADS=1); python {sys.version.split()[0]}, "
+          f"numpy {np.__version__}")
+    synthetic = synthetic_stream(WINDOW_EVENTS // 2 * (args.windows + 1))
+    rows = run("synthetic", synthetic, args.windows, args.repeats)
+    real = real_stream()
+    if real is not None:
+        rows += run("real DAVIS346", real, args.windows, args.repeats)
+    print(f"\n{'data':<14} {'implementation':<40} {'windows/s':>11} {'M events/s':>11} {'× baseline':>11}")
+    for data, label, wps, meps, ratio in rows:
+        print(f"{data:<14} {label:<40} {wps:>11.0f} {meps:>11.2f} {ratio:>11.1f}")
+
+
+if __name__ == "__main__":
+    main()
