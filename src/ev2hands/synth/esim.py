@@ -326,7 +326,7 @@ class EventSimulator:
             arr = arr.astype(np.float64)
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"'{name}' contains NaN or inf")
-        return np.ascontiguousarray(arr).reshape(arr.shape[0], -1)
+        return np.ascontiguousarray(arr).reshape(arr.shape[0], self.height * self.width)
 
     def _check_labels(self, labels: np.ndarray | None, count: int) -> np.ndarray | None:
         if labels is None:
