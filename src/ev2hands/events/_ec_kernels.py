@@ -183,7 +183,8 @@ def ec_sampled(
     """Every window resampled to ``num_points`` rows ``floor(u*K)`` (u from ``rng.random()``, in order).
 
     Returns ``(points (B,M,5) float32, labels (B,M) uint8, num_active (B,) int64)``; an empty window gives
-    zeros and label 3 and draws no random numbers.
+    zeros and label 3 (and still consumes its ``M`` draws, so window ``b`` always uses draws
+    ``b*M .. b*M + M - 1``).
     """
     num_windows = starts.shape[0]
     longest = 0
@@ -202,6 +203,8 @@ def ec_sampled(
         )
         num_active[b] = k
         if k == 0:
+            for _ in range(num_points):
+                rng.random()  # keep window b on row b of the random stream
             continue
         out = points[b]
         for j in range(num_points):
