@@ -28,13 +28,14 @@ class ShardSpec:
     gap_us: int = 50_000
     left_missing_sequences: tuple[int, ...] = (1,)
     silent_span_us: tuple[int, int] | None = None  # (from, to) µs within each sequence without events
+    region: int | None = None  # events only in the top-left region x region pixels (pixels repeat)
     seed: int = 0
     extras: dict = field(default_factory=dict)
 
 
 def pixel_label(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Deterministic label per pixel: 1 left of centre, 2 right; pixels with x % 7 == 0 mix labels later."""
-    return np.where(x < WIDTH // 2, 1, 2).astype(np.uint8)
+    """Deterministic label per pixel: 1 or 2 in vertical stripes 8 px wide (callers mix some pixels)."""
+    return np.where((x // 8) % 2 == 0, 1, 2).astype(np.uint8)
 
 
 def write_shard(path: Path, split: str, spec: ShardSpec) -> dict:
@@ -53,8 +54,8 @@ def write_shard(path: Path, split: str, spec: ShardSpec) -> dict:
             a, b = spec.silent_span_us
             t = t[(t < t0 + a) | (t >= t0 + b)]
             n = len(t)
-        x = rng.integers(0, WIDTH, n)
-        y = rng.integers(0, HEIGHT, n)
+        x = rng.integers(0, spec.region or WIDTH, n)
+        y = rng.integers(0, spec.region or HEIGHT, n)
         label = pixel_label(x, y)
         mixed = x % 7 == 0
         label[mixed] = rng.integers(0, 3, int(mixed.sum()))

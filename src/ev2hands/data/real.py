@@ -116,7 +116,8 @@ def _load_pickle_recording(path: Path, undistort: bool) -> _Loaded:
 
 
 def _load_aedat4_recording(path: Path, undistort: bool) -> _Loaded:
-    from ev2hands.events import readers
+    from ev2hands.events import read_events
+    from ev2hands.events.readers.undistort import undistort_events
 
     gt_path = path.with_suffix(".npz")
     if not gt_path.is_file():
@@ -139,9 +140,9 @@ def _load_aedat4_recording(path: Path, undistort: bool) -> _Loaded:
         if present.shape != (len(frame_t), 2):
             raise ValueError(f"{gt_path}: 'present' must have shape ({len(frame_t)}, 2), got {present.shape}")
         joints = np.where(present[..., None, None], joints, np.nan).astype(np.float32)
-    stream = readers.read_events(path)
+    stream = read_events(path)
     if undistort and dist.size and np.any(dist != 0):
-        stream = readers.undistort_stream(stream, K, dist)
+        stream, _ = undistort_events(stream, K, dist)
     return stream, frame_t, joints, K, dist
 
 
