@@ -510,15 +510,27 @@ class ProceduralMotion(MotionSequence):
         return global_orient, hand_pose, betas, transl, np.ones((len(t_s), 2), dtype=bool)
 
 
-def _separation_gaps(
-    models: Sequence[Any], motion: ProceduralMotion, axis: np.ndarray, first: int
-) -> np.ndarray:
-    """Per calibration time: min over the second hand of ``axis·v`` minus max over the first hand."""
+def _calibration_vertices(models: Sequence[Any], motion: ProceduralMotion) -> np.ndarray:
+    """Vertices ``(G,2,V,3)`` on the calibration grid (``_CALIBRATION_RATE_HZ``)."""
     duration = motion.native_duration_s
     count = max(2, int(np.ceil(duration * _CALIBRATION_RATE_HZ)) + 1)
-    t_s = np.linspace(0.0, duration, count)
-    global_orient, hand_pose, betas, transl, _ = motion._evaluate(t_s)
-    vertices, _ = hand_meshes(models, global_orient, hand_pose, betas, transl)
+    global_orient, hand_pose, betas, transl, _ = motion._evaluate(np.linspace(0.0, duration, count))
+    return hand_meshes(models, global_orient, hand_pose, betas, transl)[0]
+
+
+def _depth_to_fit(vertices: np.ndarray, margin_px: float = 4.0) -> float:
+    """Smallest push along +z (m) that brings every vertex inside the DAVIS346 image (``margin_px`` inset)."""
+    width, height = DAVIS346_SIZE
+    fx, fy, cx, cy = DAVIS346_K[0, 0], DAVIS346_K[1, 1], DAVIS346_K[0, 2], DAVIS346_K[1, 2]
+    x, y, z = vertices[..., 0].ravel(), vertices[..., 1].ravel(), vertices[..., 2].ravel()
+    # Inside iff  −(c − m)/f ≤ x/z ≤ (W − c − m)/f  (same for y); solve each bound for z.
+    need_x = np.where(x > 0, x * fx / (width - cx - margin_px), -x * fx / (cx - margin_px))
+    need_y = np.where(y > 0, y * fy / (height - cy - margin_px), -y * fy / (cy - margin_px))
+    return float(max(0.0, np.max(np.maximum(need_x, need_y) - z)))
+
+
+def _separation_gaps(vertices: np.ndarray, axis: np.ndarray, first: int) -> np.ndarray:
+    """Per calibration time: min over the second hand of ``axis·v`` minus max over the first hand."""
     along = vertices @ axis
     return along[:, 1 - first].min(axis=-1) - along[:, first].max(axis=-1)
 
@@ -532,6 +544,7 @@ def make_action(
     models: Sequence[Any] | None = None,
     num_pca_comps: int = 6,
     time_scale: float = 1.0,
+    keep_in_view: bool = True,
     **params: Any,
 ) -> ProceduralMotion:
     """Build one of :data:`ACTIONS` as a real-time :class:`MotionSequence` of ``duration_s`` seconds.
@@ -540,7 +553,8 @@ def make_action(
     not given in ``params`` from its documented range (see ``docs/motion.md``); ``models`` are the
     ``(left, right)`` hand models (default: :func:`default_hand_models`). Common parameters: ``distance``
     (m, wrist depth), ``lateral`` (m), ``height`` (m, wrist y), ``spacing`` (m between wrists),
-    ``frequency`` (Hz), ``margin`` (m, minimum gap between the hands).
+    ``frequency`` (Hz), ``margin`` (m, minimum gap between the hands). ``keep_in_view`` pushes both hands
+    back along the optical axis (constant offset) until every vertex projects inside the DAVIS346 image.
     """
     if name not in ACTIONS:
         raise ValueError(f"action: unknown name {name!r}; valid actions: {', '.join(ACTIONS)}")
@@ -578,13 +592,19 @@ def make_action(
         params=params,
     )
     motion = ProceduralMotion(offset=np.zeros((2, 3)), **kwargs)
-    if layout.axis is None:
-        return motion
-    axis = layout.axis / np.linalg.norm(layout.axis)
-    shift = layout.target_gap - _separation_gaps(models, motion, axis, layout.first).min()
-    if layout.push_only:
-        shift = max(shift, 0.0)
     offset = np.zeros((2, 3))
-    offset[layout.first] = -0.5 * shift * axis
-    offset[1 - layout.first] = 0.5 * shift * axis
-    return ProceduralMotion(offset=offset, **kwargs)
+    if layout.axis is not None:
+        axis = layout.axis / np.linalg.norm(layout.axis)
+        gaps = _separation_gaps(_calibration_vertices(models, motion), axis, layout.first)
+        shift = layout.target_gap - gaps.min()
+        if layout.push_only:
+            shift = max(shift, 0.0)
+        offset[layout.first] = -0.5 * shift * axis
+        offset[1 - layout.first] = 0.5 * shift * axis
+        motion = ProceduralMotion(offset=offset, **kwargs)
+    if keep_in_view:
+        push = _depth_to_fit(_calibration_vertices(models, motion))
+        if push > 0:
+            offset = offset + np.array([0.0, 0.0, push])
+            motion = ProceduralMotion(offset=offset, **kwargs)
+    return motion

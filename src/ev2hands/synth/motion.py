@@ -151,6 +151,16 @@ class HandMotion:
         )
 
 
+def model_dtype(model: Any) -> Any:
+    """Floating dtype of a hand model's buffers (``torch.float32`` if it has none)."""
+    import torch
+
+    for buffer in model.buffers():
+        if buffer.is_floating_point():
+            return buffer.dtype
+    return torch.float32
+
+
 def hand_meshes(
     models: Sequence[Any],
     global_orient: np.ndarray,
@@ -167,7 +177,7 @@ def hand_meshes(
         raise ValueError(f"models: expected (left_model, right_model), got {len(models)} models")
     verts_out, joints_out = [], []
     for side, model in enumerate(models):
-        dtype = next(iter(model.buffers())).dtype if any(True for _ in model.buffers()) else torch.float32
+        dtype = model_dtype(model)
         with torch.no_grad():
             output = model(
                 global_orient=torch.as_tensor(global_orient[:, side], dtype=dtype),
