@@ -1,0 +1,79 @@
+# Synthetic two-hand event dataset (Ev2Hands-S recipe, done right).
+#   python -m ev2hands.generate size=tiny|quick|paper output_dir=DIR seed=N
+#   parallel shards:  python -m ev2hands.generate -m size=quick shard=0,1,2,3 hydra/launcher=joblib output_dir=DIR
+#                     python -m ev2hands.generate size=quick stage=manifest output_dir=DIR
+# See docs/generate.md.
+defaults:
+  - size: tiny
+  - motion: procedural
+  - _self_
+
+output_dir: data/synthetic/${size.name}
+seed: 0
+# null: every shard of the plan (then the manifest); an int: only that shard (no manifest).
+shard: null
+# all | shards (no manifest) | manifest (merge finished shards) | plan (print the shard list)
+stage: all
+# true: delete foreign/corrupt shards in output_dir and regenerate them
+overwrite: false
+progress: true
+interhand_dir: null
+# motion playback: 1.0 = real time; 0.03 ≈ the official 33x compression (30 fps poses stamped 1 ms apart)
+time_scale: 1.0
+compression: gzip
+gt_rate_hz: 1000
+sequence_gap_us: 100000
+
+camera:
+  preset: davis346   # davis346 | davis240 | custom
+  width: null
+  height: null
+  vfov_deg: 30.0
+  fx: null
+  fy: null
+  cx: null
+  cy: null
+
+hand_model:
+  num_pca_comps: 6
+  flat_hand_mean: false
+
+scene:
+  vertex_noise_std_m: 0.003
+  forearm: true
+  forearm_radius_m: 0.0275
+  forearm_length_m: 0.35
+  num_lights: 5
+  light_drift: true
+  specular: 0.04
+  background_kinds: [noise, stripes, gradient, blobs]
+  photo_dir: null
+  photo_probability: 0.5
+  distractors_max: 2
+  distractor_probability: 0.6
+
+esim:
+  threshold_pos: 0.4
+  threshold_neg: 0.4
+  refractory_us: 0
+  threshold_sigma: 0.0
+  shot_noise_hz: 0.0
+  leak_hz: 0.0
+  log_eps: 1.0e-4
+
+sampling:
+  max_px: 0.5
+  min_step_us: 10
+  max_step_us: 5000
+  max_log_brightness_step: 0.05
+  chunk_us: 20000
+
+hydra:
+  job:
+    name: generate
+    chdir: false
+  run:
+    dir: ${output_dir}/.hydra/run-${now:%Y%m%d-%H%M%S}
+  sweep:
+    dir: ${output_dir}/.hydra/multirun-${now:%Y%m%d-%H%M%S}
+    subdir: ${hydra.job.num}
