@@ -28,6 +28,7 @@ from ev2hands.events.representations import event_cloud, event_clouds  # noqa: E
 from ev2hands.events.windows import count_window_bounds  # noqa: E402
 
 WIDTH, HEIGHT, NUM_POINTS, WINDOW_EVENTS = 346, 260, 2048, 2048
+REFERENCE_WPS = 530.0  # issue 4: the official algorithm does about 530 windows/s on this class of machine
 REAL_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "real_events"
 REAL_FILE = REAL_DIR / "davis346_newtons_cradle" / "demo-01.aedat4"
 
@@ -195,9 +196,14 @@ def main() -> None:
     real = real_stream()
     if real is not None:
         rows += run("real DAVIS346", real, args.windows, args.repeats)
-    print(f"\n{'data':<14} {'implementation':<40} {'windows/s':>11} {'M events/s':>11} {'× baseline':>11}")
+    print(
+        f"\n{'data':<14} {'implementation':<40} {'windows/s':>11} {'M events/s':>11} {'× baseline':>11} "
+        f"{'× 530 w/s':>10}"
+    )
     for data, label, wps, meps, ratio in rows:
-        print(f"{data:<14} {label:<40} {wps:>11.0f} {meps:>11.2f} {ratio:>11.1f}")
+        print(
+            f"{data:<14} {label:<40} {wps:>11.0f} {meps:>11.2f} {ratio:>11.1f} {wps / REFERENCE_WPS:>10.1f}"
+        )
 
 
 if __name__ == "__main__":
