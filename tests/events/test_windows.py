@@ -195,15 +195,13 @@ def test_streaming_rejects_unsorted_chunks():
 
 
 def test_iter_windows_from_path_equals_in_memory(tmp_path):
-    readers = pytest.importorskip("ev2hands.events.readers")
-    write_npz = getattr(getattr(readers, "numpy_io", None), "write_npz", None)
-    if write_npz is None or not hasattr(readers, "read_events"):
-        pytest.skip("ev2hands.events.readers has no read_events/write_npz yet")
+    numpy_io = pytest.importorskip("ev2hands.events.readers.numpy_io")
     s = make_stream(30_000)
     path = tmp_path / "events.npz"
-    write_npz(path, s)
+    numpy_io.write_npz(path, s)
     ref = list(iter_windows(s, min_events=2048))
     got = list(iter_windows(path, min_events=2048, chunk_events=4096))
+    assert len(ref) > 10
     assert_same_windows(got, ref)
 
 
