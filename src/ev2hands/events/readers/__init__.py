@@ -125,7 +125,9 @@ def detect_format(path: str | os.PathLike[str], format: str | None = None) -> st
 
 def _keyword_options(func: Callable[..., Any]) -> set[str]:
     params = inspect.signature(func).parameters
-    return {n for n, p in params.items() if p.kind is inspect.Parameter.KEYWORD_ONLY and not n.startswith("_")}
+    return {
+        n for n, p in params.items() if p.kind is inspect.Parameter.KEYWORD_ONLY and not n.startswith("_")
+    }
 
 
 def _check_options(fmt: _Format, options: dict[str, Any], path: str, lazy: bool) -> None:
@@ -160,7 +162,11 @@ def _shift(stream: EventStream, t0: int) -> EventStream:
 
 
 def read_events(
-    path: str | os.PathLike[str], format: str | None = None, *, relative_time: bool = False, **format_options: Any
+    path: str | os.PathLike[str],
+    format: str | None = None,
+    *,
+    relative_time: bool = False,
+    **format_options: Any,
 ) -> EventStream:
     """Read a whole event file into an :class:`EventStream` (x, y uint16; t int64 µs; p int8 ±1).
 

@@ -14,6 +14,7 @@ Every reader produces raw columns (any integer/float dtype, any polarity coding)
 
 from __future__ import annotations
 
+import itertools
 import os
 import tempfile
 import warnings
@@ -92,12 +93,15 @@ def convert_polarity(p: np.ndarray, coding: str, source: str, field: str = "p") 
             coding = "pm1"
         else:
             raise ValueError(
-                f"{source}: field '{field}' must hold 0/1 or -1/+1 polarities, got values {values[:6].tolist()}"
+                f"{source}: field '{field}' must hold 0/1 or -1/+1 polarities, "
+                f"got values {values[:6].tolist()}"
             )
     allowed = (0, 1) if coding == "01" else (-1, 1)
     if not np.all(np.isin(values, allowed)):
         bad = values[~np.isin(values, allowed)][:6].tolist()
-        raise ValueError(f"{source}: field '{field}' with polarity_coding={coding!r} must be in {allowed}, got {bad}")
+        raise ValueError(
+            f"{source}: field '{field}' with polarity_coding={coding!r} must be in {allowed}, got {bad}"
+        )
     if coding == "01":
         return np.where(p > 0, 1, -1).astype(np.int8)
     return p.astype(np.int8)
@@ -148,11 +152,15 @@ def finalize_events(
     columns = {"x": x, "y": y, "p": p} | ({} if label is None else {"label": label})
     for name, arr in columns.items():
         if np.ndim(arr) != 1 or len(arr) != n:
-            raise ValueError(f"{source}: field '{name}' must be 1-D with {n} entries like 't', got {np.shape(arr)}")
+            raise ValueError(
+                f"{source}: field '{name}' must be 1-D with {n} entries like 't', got {np.shape(arr)}"
+            )
     for name in ("x", "y"):
         arr = np.asarray(columns[name])
         if arr.dtype.kind not in "iu" and not (arr.dtype.kind == "f" and np.all(arr == np.round(arr))):
-            raise ValueError(f"{source}: field '{name}' must hold integer pixel coordinates, got dtype {arr.dtype}")
+            raise ValueError(
+                f"{source}: field '{name}' must hold integer pixel coordinates, got dtype {arr.dtype}"
+            )
     xs = np.asarray(x).astype(np.int64, copy=False)
     ys = np.asarray(y).astype(np.int64, copy=False)
     if y_origin == "bottom":
@@ -168,7 +176,9 @@ def finalize_events(
                 f"{source}: {num_outside} event(s) lie outside the {width}x{height} sensor ({detail}); "
                 "fields 'x'/'y' must satisfy 0 <= x < width, 0 <= y < height"
             )
-        warn(f"{source}: dropped {num_outside} of {n} event(s) outside the {width}x{height} sensor ({detail})")
+        warn(
+            f"{source}: dropped {num_outside} of {n} event(s) outside the {width}x{height} sensor ({detail})"
+        )
         xs, ys, t_us, p = xs[inside], ys[inside], t_us[inside], p[inside]
         label = None if label is None else np.asarray(label)[inside]
         index = None if index is None else index[inside]
@@ -246,7 +256,7 @@ def rechunk(
             k = (merged.t - t0) // chunk_us
             cuts = np.flatnonzero(np.diff(k)) + 1
             bounds = [0, *cuts.tolist(), len(merged)]
-            for i0, i1 in zip(bounds[:-2], bounds[1:-1]):
+            for i0, i1 in itertools.pairwise(bounds[:-1]):
                 yield merged[i0:i1]
             rest = merged[bounds[-2] :]
         pending = [rest] if len(rest) else []

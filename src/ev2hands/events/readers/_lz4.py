@@ -13,7 +13,12 @@ LZ4_MAGIC = 0x184D2204
 
 @njit(cache=True)
 def _u32(buf, i):  # pragma: no cover
-    return np.int64(buf[i]) | (np.int64(buf[i + 1]) << 8) | (np.int64(buf[i + 2]) << 16) | (np.int64(buf[i + 3]) << 24)
+    return (
+        np.int64(buf[i])
+        | (np.int64(buf[i + 1]) << 8)
+        | (np.int64(buf[i + 2]) << 16)
+        | (np.int64(buf[i + 3]) << 24)
+    )
 
 
 @njit(cache=True)

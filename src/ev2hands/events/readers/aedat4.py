@@ -70,7 +70,9 @@ def scan_aedat4(path: str | os.PathLike[str]) -> dict[str, Any]:
             pos_compression = _flatbuffer_field(io_header, root, 0)
             pos_table = _flatbuffer_field(io_header, root, 1)
             pos_info = _flatbuffer_field(io_header, root, 2)
-            compression = 0 if pos_compression is None else struct.unpack_from("<i", io_header, pos_compression)[0]
+            compression = (
+                0 if pos_compression is None else struct.unpack_from("<i", io_header, pos_compression)[0]
+            )
             data_table = -1 if pos_table is None else struct.unpack_from("<q", io_header, pos_table)[0]
             info_start = pos_info + struct.unpack_from("<I", io_header, pos_info)[0]
             info_len = struct.unpack_from("<I", io_header, info_start)[0]
@@ -81,7 +83,8 @@ def scan_aedat4(path: str | os.PathLike[str]) -> dict[str, Any]:
         end = data_table if data_table >= 0 else file_size
         if end > file_size:
             raise ValueError(
-                f"{source}: truncated AEDAT4 file: FileDataTable expected at byte {end}, file has {file_size} bytes"
+                f"{source}: truncated AEDAT4 file: FileDataTable expected at byte {end}, "
+                f"file has {file_size} bytes"
             )
         packets = []
         pos = len(VERSION_LINE) + 4 + header_size
@@ -129,7 +132,8 @@ def _validate_payloads(path: Path, scan: dict[str, Any], stream_ids: set[int]) -
             status = lz4_frame_check(np.frombuffer(fh.read(size), np.uint8))
             if status != 0:
                 raise ValueError(
-                    f"{path}: corrupt AEDAT4 event packet at byte {pos} (stream id {stream_id}, {size} bytes): "
+                    f"{path}: corrupt AEDAT4 event packet at byte {pos} "
+                    f"(stream id {stream_id}, {size} bytes): "
                     f"LZ4 payload does not decode (error {status})"
                 )
 
@@ -156,7 +160,9 @@ def _select_stream(recording: Any, stream: str | None, source: str) -> str:
         if stream not in names:
             raise ValueError(f"{source}: no stream named {stream!r}; streams in the file: {names}")
         if stream not in event_streams:
-            raise ValueError(f"{source}: stream {stream!r} is not an event stream; event streams: {event_streams}")
+            raise ValueError(
+                f"{source}: stream {stream!r} is not an event stream; event streams: {event_streams}"
+            )
         return stream
     if "events" in event_streams:
         return "events"
@@ -189,7 +195,9 @@ def iter_aedat4_blocks(
     w = width or (int(resolution[0]) if resolution is not None else None)
     h = height or (int(resolution[1]) if resolution is not None else None)
     if w is None or h is None:
-        raise ValueError(f"{source}: stream {name!r} has no resolution in its metadata; pass width= and height=")
+        raise ValueError(
+            f"{source}: stream {name!r} has no resolution in its metadata; pass width= and height="
+        )
     if validate:
         ids = {i for i, info in scan["streams"].items() if info["name"] == name} or set(scan["streams"])
         _validate_payloads(path, scan, ids)
@@ -199,7 +207,9 @@ def iter_aedat4_blocks(
         try:
             batch = recording.getNextEventBatch(name)
         except RuntimeError as err:
-            raise ValueError(f"{source}: dv-processing failed while decoding events: {_first_line(err)}") from err
+            raise ValueError(
+                f"{source}: dv-processing failed while decoding events: {_first_line(err)}"
+            ) from err
         if batch is None:
             break
         arr = batch.numpy()

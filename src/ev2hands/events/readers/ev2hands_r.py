@@ -45,7 +45,9 @@ class _RestrictedUnpickler(pickle.Unpickler):
             ("collections", "OrderedDict"),
         }:
             return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"refusing to load {module}.{name} (pass trusted=True for arbitrary pickles)")
+        raise pickle.UnpicklingError(
+            f"refusing to load {module}.{name} (pass trusted=True for arbitrary pickles)"
+        )
 
 
 def load_pickle(path: str | os.PathLike[str], trusted: bool = False) -> Any:
@@ -115,7 +117,8 @@ def _events_from_dict(
     camera = _require(data, "camera", source)
     if events.ndim != 2 or events.shape[1] != 5:
         raise ValueError(
-            f"{source}: field 'events' must be an (N, 5) array x, y, t, p, frame_index, got shape {events.shape}"
+            f"{source}: field 'events' must be an (N, 5) array x, y, t, p, frame_index, "
+            f"got shape {events.shape}"
         )
     if events.dtype.kind not in "iuf":
         raise ValueError(f"{source}: field 'events' must be numeric, got dtype {events.dtype}")
@@ -185,16 +188,23 @@ def read_ev2hands_r(
     stream, frame_index, camera = _events_from_dict(data, source, width, height, out_of_bounds, sort)
     joints_mm = np.asarray(_require(data, "joints", source), dtype=np.float64)
     if joints_mm.ndim != 4 or joints_mm.shape[1:] != (2, 21, 3):
-        raise ValueError(f"{source}: field 'joints' must have shape (F, 2, 21, 3) in mm, got {joints_mm.shape}")
+        raise ValueError(
+            f"{source}: field 'joints' must have shape (F, 2, 21, 3) in mm, got {joints_mm.shape}"
+        )
     K = np.asarray(_require(camera, "camera_matrix", source, " in 'camera'"), dtype=np.float64)
     if K.shape != (3, 3):
         raise ValueError(f"{source}: field 'camera.camera_matrix' must be 3x3, got shape {K.shape}")
     dist = np.asarray(_require(camera, "dist", source, " in 'camera'"), dtype=np.float64).reshape(-1)
     if len(dist) not in (4, 5, 8, 12):
-        raise ValueError(f"{source}: field 'camera.dist' must have 4, 5, 8 or 12 coefficients, got {len(dist)}")
+        raise ValueError(
+            f"{source}: field 'camera.dist' must have 4, 5, 8 or 12 coefficients, got {len(dist)}"
+        )
     out_of_range = int(np.count_nonzero((frame_index < 0) | (frame_index >= len(joints_mm))))
     if out_of_range:
-        warn(f"{source}: {out_of_range} event(s) have a frame_index outside [0, {len(joints_mm)}) (no GT frame)")
+        warn(
+            f"{source}: {out_of_range} event(s) have a frame_index outside [0, {len(joints_mm)}) "
+            "(no GT frame)"
+        )
     frame_times_us = _frame_times(stream.t, frame_index, len(joints_mm))
     dropped = 0
     if undistort:

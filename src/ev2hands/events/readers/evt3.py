@@ -322,9 +322,15 @@ def read_evt3(
     triggers: list[np.ndarray] = []
     blocks = list(
         iter_evt3_blocks(
-            path, block_words=1 << 62, width=width, height=height, out_of_bounds=out_of_bounds,
-            sort=sort, strict=strict, _triggers=triggers,
-        )  # fmt: skip
+            path,
+            block_words=1 << 62,
+            width=width,
+            height=height,
+            out_of_bounds=out_of_bounds,
+            sort=sort,
+            strict=strict,
+            _triggers=triggers,
+        )
     )
     stream = blocks[0] if len(blocks) == 1 else EventStream.concatenate(blocks)
     if return_triggers:

@@ -85,7 +85,8 @@ class _Layout:
                     break
         if not self.datasets and self.table is None:
             raise ValueError(
-                f"{source}: no event datasets found; expected 1-D datasets x, y, t, p in an 'events' group or "
+                f"{source}: no event datasets found; expected 1-D datasets x, y, t, p in an 'events' "
+                "group or "
                 f"at the root (or a 2-D 'events' table), top-level entries: {sorted(fh.keys())}"
             )
         lengths = {k: len(v) for k, v in self.datasets.items()}
@@ -158,7 +159,9 @@ def iter_hdf5_blocks(
         w, h = width or layout.width, height or layout.height
         if w is None or h is None:
             if n == 0:
-                raise ValueError(f"{source}: the file has no events and no width/height attributes; pass them")
+                raise ValueError(
+                    f"{source}: the file has no events and no width/height attributes; pass them"
+                )
             w, h = infer_size(*layout.max_xy(block_events), w, h, source)
         if polarity_coding == "auto" and n:
             first = layout.read(0, min(n, block_events))["p"]
@@ -194,6 +197,8 @@ def write_hdf5(path: str | os.PathLike[str], stream: EventStream, compression: s
             for name in fields:
                 data = getattr(stream, name)
                 chunks = (min(len(data), 1 << 16),) if len(data) else None
-                group.create_dataset(name, data=data, chunks=chunks, compression=compression if chunks else None)
+                group.create_dataset(
+                    name, data=data, chunks=chunks, compression=compression if chunks else None
+                )
 
     atomic_write(path, _write)

@@ -69,13 +69,16 @@ def columns_from_plain(arr: np.ndarray, columns: str | None, source: str) -> dic
     if columns is None:
         if 4 not in arr.shape:
             raise ValueError(
-                f"{source}: array of shape {arr.shape} needs columns= (letters x, y, t, p, l, _ in column order)"
+                f"{source}: array of shape {arr.shape} needs columns= "
+                "(letters x, y, t, p, l, _ in column order)"
             )
         columns = "xytp"
     columns = columns.lower()
     bad = sorted(set(columns) - set("xytpl_"))
     if bad or any(columns.count(c) > 1 for c in "xytpl"):
-        raise ValueError(f"{source}: columns={columns!r} must use each of x, y, t, p (and optional l, _) once")
+        raise ValueError(
+            f"{source}: columns={columns!r} must use each of x, y, t, p (and optional l, _) once"
+        )
     missing = [c for c in "xytp" if c not in columns]
     if missing:
         raise ValueError(f"{source}: columns={columns!r} lacks column(s) {missing}")
@@ -85,7 +88,9 @@ def columns_from_plain(arr: np.ndarray, columns: str | None, source: str) -> dic
     elif arr.shape[0] == k:
         rows = arr.T
     else:
-        raise ValueError(f"{source}: array of shape {arr.shape} does not have {k} columns for columns={columns!r}")
+        raise ValueError(
+            f"{source}: array of shape {arr.shape} does not have {k} columns for columns={columns!r}"
+        )
     return {COLUMN_LETTERS[c]: rows[:, i] for i, c in enumerate(columns) if c != "_"}
 
 

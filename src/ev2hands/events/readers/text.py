@@ -76,9 +76,11 @@ def read_text(
         lines = lines[1:]
     columns = columns.lower()
     named_letters = [c for c in columns if c != "_"]
-    if len(set(named_letters)) != len(named_letters) or not set("xytp") <= set(named_letters) or not set(
-        named_letters
-    ) <= set("xytpl"):
+    if (
+        len(set(named_letters)) != len(named_letters)
+        or not set("xytp") <= set(named_letters)
+        or not set(named_letters) <= set("xytpl")
+    ):
         raise ValueError(f"{source}: columns={columns!r} must name x, y, t and p once each (l, _ optional)")
     k = len(columns)
     if not lines:
@@ -128,7 +130,9 @@ def write_text(path: str | os.PathLike[str], stream: EventStream, columns: str =
 
     def _write(tmp: Path) -> None:
         with open(tmp, "w") as fh:
-            fh.write("# ev2hands events: sensor width height, column names, then t in us, p 1 = ON / 0 = OFF\n")
+            fh.write(
+                "# ev2hands events: sensor width height, column names, then t in us, p 1 = ON / 0 = OFF\n"
+            )
             fh.write(f"{stream.width} {stream.height}\n")
             fh.write(" ".join({"l": "label"}.get(c, c) for c in columns) + "\n")
             np.savetxt(fh, table, fmt="%d")

@@ -45,7 +45,9 @@ def _distort_normalised(x: np.ndarray, y: np.ndarray, d: np.ndarray) -> tuple[np
     return xd, yd
 
 
-def distort_points(points: np.ndarray, camera_matrix: np.ndarray, dist: np.ndarray | list[float]) -> np.ndarray:
+def distort_points(
+    points: np.ndarray, camera_matrix: np.ndarray, dist: np.ndarray | list[float]
+) -> np.ndarray:
     """Ideal pixel coordinates (N, 2) → distorted pixel coordinates (N, 2) (forward OpenCV model)."""
     K = _check_k(camera_matrix)
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
