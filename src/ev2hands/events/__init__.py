@@ -12,8 +12,13 @@ _EXPORTS = {
     "iter_event_chunks": "readers",
     "iter_windows": "windows",
     "window_bounds": "windows",
+    "count_window_bounds": "windows",
+    "Window": "windows",
     "event_cloud": "representations",
     "raw_points": "representations",
+    "event_clouds": "representations",
+    "EventClouds": "representations",
+    "EventAugmentation": "augment",
     "lnes": "representations",
 }
 
