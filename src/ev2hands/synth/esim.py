@@ -109,7 +109,7 @@ def _sort_segment(pix, t, p, lab, start, stop, t0, dt):  # type: ignore[no-untyp
     lab[start:stop] = lab_s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _esim_kernel(
     frames,
     t_us,
@@ -158,11 +158,16 @@ def _esim_kernel(
             if d > 0.0:
                 step = c_pos[j]
                 pol = 1
+                c = r + step
+                if c > l1 or c <= l0:
+                    continue
             else:
                 step = -c_neg[j]
                 pol = -1
-            c = r + step
-            while (c > l0 and c <= l1) if pol > 0 else (c < l0 and c >= l1):
+                c = r + step
+                if c < l1 or c >= l0:
+                    continue
+            while True:
                 off = np.int64(np.floor((c - l0) * dtf / d + 0.5))
                 if off < 1:
                     off = 1
@@ -186,6 +191,8 @@ def _esim_kernel(
                     last_t[i] = te
                 r = c
                 c = r + step
+                if (c > l1 or c <= l0) if pol > 0 else (c < l1 or c >= l0):
+                    break
             reference[i] = r
         _sort_segment(pix_out, t_out, p_out, lab_out, start, n, t0, dt)
         pair_end[k] = n

@@ -1,0 +1,111 @@
+"""Rasterizer throughput at 346×260 for two hand-sized meshes + two forearm cylinders (one core).
+
+Run: ``.venv/bin/python benchmarks/bench_renderer.py [--frames N]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+import trimesh
+
+from ev2hands.synth.camera import PinholeCamera
+from ev2hands.synth.raster import face_values, interpolate, merge_meshes, rasterize
+
+GOAL_FPS = 500.0
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as handle:
+            for line in handle:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _hand_meshes() -> tuple[list[tuple[np.ndarray, np.ndarray]], str]:
+    """Two hands [left, right] in the camera frame: the project's hand model if present, else stand-ins."""
+    try:
+        import torch
+
+        from ev2hands.hands import load_hand_model
+
+        meshes = []
+        for side, x in (("left", -0.07), ("right", 0.07)):
+            model = load_hand_model(side)
+            zeros = torch.zeros(1, 3)
+            out = model(
+                zeros,
+                torch.zeros(1, model.num_pca_comps if hasattr(model, "num_pca_comps") else 6),
+                torch.zeros(1, 10),
+                torch.tensor([[x, 0.0, 0.5]]),
+            )
+            meshes.append((out.vertices[0].double().numpy(), model.faces.numpy()))
+        return meshes, "ev2hands.hands.load_hand_model (778 vertices, 1538 faces each)"
+    except Exception:
+        rng = np.random.default_rng(0)
+        points = rng.normal(size=(771, 3))
+        points /= np.linalg.norm(points, axis=1, keepdims=True)
+        hull = trimesh.convex.convex_hull(points * [0.045, 0.09, 0.02])
+        assert len(hull.faces) == 1538
+        meshes = [(hull.vertices + np.array([x, 0.0, 0.5]), hull.faces) for x in (-0.07, 0.07)]
+        return (
+            meshes,
+            "stand-in ellipsoids (convex hull of 771 points, 1538 faces each; hand model not available)",
+        )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--frames", type=int, default=400)
+    args = parser.parse_args()
+    camera = PinholeCamera.davis346()
+    hands, hand_source = _hand_meshes()
+    forearm = trimesh.creation.cylinder(radius=0.0275, height=0.35, sections=36)
+    forearm.apply_transform(trimesh.transformations.rotation_matrix(0.6, [1.0, 0.0, 0.0]))
+    meshes = [*hands] + [(forearm.vertices + np.array([x, 0.2, 0.6]), forearm.faces) for x in (-0.07, 0.07)]
+    verts, faces, object_id = merge_meshes(meshes)
+    labels_per_face = np.array([1, 2, 0, 0], dtype=np.uint8)[object_id]
+    normals = np.random.default_rng(1).normal(size=verts.shape)
+    rng = np.random.default_rng(2)
+    offsets = np.cumsum(rng.normal(0.0, 5e-4, (args.frames, 1, 3)), axis=0)  # small motion per frame
+    frames = [verts + off for off in offsets]
+
+    def run(label: str, fn) -> tuple[str, float]:  # type: ignore[no-untyped-def]
+        fn(frames[0])
+        start = time.perf_counter()
+        for frame in frames:
+            fn(frame)
+        elapsed = time.perf_counter() - start
+        return label, args.frames / elapsed
+
+    cases = [
+        run("rasterize (both sides)", lambda v: rasterize(v, faces, camera)),
+        run("rasterize (cull back faces)", lambda v: rasterize(v, faces, camera, cull_backfaces=True)),
+        run(
+            "rasterize + label map + 3-ch interpolate",
+            lambda v: (lambda fr: (face_values(fr, labels_per_face), interpolate(fr, faces, normals)))(
+                rasterize(v, faces, camera)
+            ),
+        ),
+    ]
+    coverage = rasterize(frames[0], faces, camera).mask.mean()
+    print(f"CPU: {_cpu_model()} | numba kernels single-threaded | os.cpu_count()={os.cpu_count()}")
+    print(
+        f"scene: {hand_source}; + 2 forearm cylinders (36 sections); {len(faces)} faces; "
+        f"{camera.width}x{camera.height}; coverage {coverage:.1%}; {args.frames} frames"
+    )
+    print(f"{'what':45s} {'frames/s':>10s} {'ms/frame':>9s} {'vs goal 500 fps':>16s}")
+    for label, fps in cases:
+        print(f"{label:45s} {fps:10.0f} {1e3 / fps:9.3f} {fps / GOAL_FPS:15.2f}x")
+
+
+if __name__ == "__main__":
+    main()
