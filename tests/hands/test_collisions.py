@@ -32,6 +32,7 @@ def _pairs(vertices_list: list[np.ndarray], faces_list: list[np.ndarray], **kwar
     result = find_collisions(vertices, faces, **kwargs)[0]
     reference = find_collisions_bruteforce(vertices, faces, **kwargs)[0]
     assert torch.equal(result, reference)
+    assert torch.equal(find_collisions(vertices, faces, broad_phase="sweep", **kwargs)[0], reference)
     return {(int(i), int(j)) for i, j in result}
 
 
@@ -203,6 +204,9 @@ def test_batched_samples_are_independent_and_match_bruteforce():
             alone = find_collisions(vertices[b:b + 1], faces, touching_counts_as_collision=touching)[0]
             assert torch.equal(batched[b], alone)
             assert torch.equal(batched[b], reference[b])
+            swept = find_collisions(vertices[b:b + 1], faces, touching_counts_as_collision=touching,
+                                    broad_phase="sweep")[0]
+            assert torch.equal(swept, reference[b])
             assert batched[b].dtype == torch.int64
             assert bool((batched[b][:, 0] < batched[b][:, 1]).all())
     assert len({tuple(p.flatten().tolist()) for p in batched}) > 1
@@ -247,3 +251,60 @@ def test_cuda_inputs_return_cuda_tensors():
 def test_bad_input_raises(vertices, faces, message):
     with pytest.raises(ValueError, match=message):
         find_collisions(vertices, faces)
+    with pytest.raises(ValueError, match=message):
+        find_collisions_bruteforce(vertices, faces)
+
+
+def test_unknown_broad_phase_raises():
+    with pytest.raises(ValueError, match="broad_phase"):
+        find_collisions(np.zeros((1, 3, 3)), np.array([[0, 1, 2]]), broad_phase="octree")
+
+
+@pytest.fixture(scope="module")
+def hand_meshes() -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Stand-in hands at a mildly curled pose: side -> (vertices (778,3) metres, faces (1538,3))."""
+    from ev2hands.hands.layer import load_hand_model
+
+    meshes = {}
+    for side in ("left", "right"):
+        model = load_hand_model(side, num_pca_comps=6)
+        output = model(global_orient=torch.zeros(1, 3), hand_pose=torch.full((1, 6), 0.3),
+                       betas=torch.zeros(1, 10), transl=torch.zeros(1, 3))
+        meshes[side] = (output.vertices[0].detach().double().numpy(), np.asarray(model.faces))
+    return meshes
+
+
+def test_hand_against_translated_copy(hand_meshes):
+    vertices, faces = hand_meshes["right"]
+    num_faces = len(faces)
+    fused_faces = np.concatenate([faces, faces + len(vertices)])
+    near = np.stack([np.concatenate([vertices, _shift(vertices, 0.004, 0.006, 0.002)])])
+    far = np.stack([np.concatenate([vertices, _shift(vertices, 0.0, 0.3, 0.0)])])
+    pairs_near = find_collisions(near, fused_faces)[0]
+    inter = (pairs_near[:, 0] < num_faces) & (pairs_near[:, 1] >= num_faces)
+    assert int(inter.sum()) > 100
+    alone = find_collisions(vertices[None], faces)[0]
+    pairs_far = find_collisions(far, fused_faces)[0]
+    # Far apart: only each copy's own self-intersections (the same pairs twice).
+    expected_far = torch.cat([alone, alone + num_faces])
+    assert torch.equal(pairs_far, expected_far)
+    assert torch.equal(pairs_near, find_collisions_bruteforce(near, fused_faces)[0])
+
+
+def test_two_hands_agree_with_fcl_on_random_rigid_placements(hand_meshes):
+    rng = np.random.default_rng(11)
+    left_vertices, left_faces = hand_meshes["left"]
+    right_vertices, right_faces = hand_meshes["right"]
+    total = 0
+    for _ in range(5):
+        placed = []
+        for vertices, faces, spread in ((left_vertices, left_faces, 0.0),
+                                        (right_vertices, right_faces, 0.02)):
+            centred = trimesh.Trimesh(vertices - vertices.mean(0), faces, process=False)
+            placed.append(centred.apply_transform(_random_rigid(rng, spread)))
+        fused, fused_faces = fuse_hands(placed[0].vertices[None], placed[1].vertices[None],
+                                        placed[0].faces, placed[1].faces)
+        ours = _inter_pairs(find_collisions(fused, fused_faces)[0], len(left_faces))
+        assert ours == _fcl_pairs(placed[0], placed[1])
+        total += len(ours)
+    assert total > 50

@@ -191,3 +191,87 @@ def test_collision_percentage_definitions_and_close_frame_rule(sphere):
 def test_min_hand_distance_shape_check():
     with pytest.raises(ValueError, match="left_vertices"):
         min_hand_distance(torch.zeros(2, 5, 3), torch.zeros(3, 5, 3))
+
+
+@pytest.fixture(scope="module")
+def hand_models():
+    from ev2hands.hands.layer import load_hand_model
+
+    return {side: load_hand_model(side, num_pca_comps=6, dtype=torch.float64) for side in ("left", "right")}
+
+
+def _clap(hand_models, height: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Left and right hand palm to palm, the right one `height (B,)` metres above (+y) the left one.
+
+    The left model mirrors the right in x; turned by π about z (about its wrist) it mirrors it in y. The
+    right palm faces −y, so the right hand is put over the left wrist. Returns left, right `(B,778,3)` and
+    the fused faces.
+    """
+    batch = height.shape[0]
+    zeros = lambda n: torch.zeros(batch, n, dtype=torch.float64)  # noqa: E731
+    wrist_offset = hand_models["left"].shaped_joints()[0, 0] - hand_models["right"].shaped_joints()[0, 0]
+    transl = wrist_offset * torch.tensor([1.0, 0.0, 1.0], dtype=torch.float64) + zeros(3)
+    transl = transl + height[:, None] * torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64)
+    left_orient = torch.tensor([[0.0, 0.0, math.pi]], dtype=torch.float64).expand(batch, -1)
+    left = hand_models["left"](global_orient=left_orient, hand_pose=zeros(6), betas=zeros(10),
+                               transl=zeros(3)).vertices
+    right = hand_models["right"](global_orient=zeros(3), hand_pose=zeros(6), betas=zeros(10),
+                                 transl=transl).vertices
+    faces = torch.cat([hand_models["left"].faces, hand_models["right"].faces + left.shape[1]])
+    return left, right, faces
+
+
+def test_both_hands_have_outward_normals(hand_models):
+    from ev2hands.hands.standin import closed_faces
+
+    for side, model in hand_models.items():
+        zeros = lambda n: torch.zeros(1, n, dtype=torch.float64)  # noqa: E731
+        output = model(global_orient=zeros(3), hand_pose=zeros(6), betas=zeros(10), transl=zeros(3))
+        vertices = output.vertices
+        mesh = trimesh.Trimesh(vertices[0].detach().numpy(), closed_faces(side), process=False)
+        assert mesh.is_watertight and mesh.volume > 0, side
+
+
+def _contact_height(hand_models) -> float:
+    """Height of the right hand over the left at which the clapping hands first touch (bisection, metres)."""
+    apart, touching = 0.2, 0.0
+    for _ in range(30):
+        mid = 0.5 * (apart + touching)
+        left, right, faces = _clap(hand_models, torch.tensor([mid], dtype=torch.float64))
+        if find_collisions(torch.cat([left, right], 1), faces)[0].shape[0] > 0:
+            touching = mid
+        else:
+            apart = mid
+    assert 0.0 < apart < 0.2
+    return apart
+
+
+def test_gradient_step_separates_two_hands(hand_models):
+    height = torch.tensor([_contact_height(hand_models) - 0.006], dtype=torch.float64, requires_grad=True)
+    loss_fn = PenetrationLoss()
+    left, right, faces = _clap(hand_models, height)
+    vertices = torch.cat([left, right], 1)
+    num_pairs = find_collisions(vertices, faces)[0].shape[0]
+    loss = loss_fn(vertices, faces)
+    assert num_pairs > 20 and loss.item() > 0
+    loss.sum().backward()
+    assert height.grad[0] < 0  # descent lifts the right hand off the left one
+    step = height.detach() - 4e-3 * torch.sign(height.grad)
+    left, right, faces = _clap(hand_models, step)
+    stepped = torch.cat([left, right], 1)
+    assert find_collisions(stepped, faces)[0].shape[0] < num_pairs
+    assert loss_fn(stepped, faces).item() < loss.item()
+
+
+def test_hands_batch_uses_own_vertices_and_coll_percent(hand_models):
+    contact = _contact_height(hand_models)
+    depths = [0.008, -0.1, 0.004, -0.03]  # metres past first contact (negative: gap)
+    left, right, faces = _clap(hand_models, torch.tensor([contact - d for d in depths], dtype=torch.float64))
+    vertices = torch.cat([left, right], 1)
+    losses = PenetrationLoss()(vertices, faces)
+    assert losses[1] == 0 and losses[3] == 0 and losses[0] > losses[2] > 0
+    torch.testing.assert_close(losses[2:3], PenetrationLoss()(vertices[2:3], faces))
+    stats = collision_percentage(left, right, hand_models["left"].faces, hand_models["right"].faces)
+    assert stats.close.tolist() == [True, False, True, True]
+    assert stats.pairs_percent[0] > stats.pairs_percent[2] > 0 and stats.pairs_percent[3] == 0
+    assert stats.mean_pairs_percent == pytest.approx(stats.pairs_percent[[0, 2, 3]].mean())

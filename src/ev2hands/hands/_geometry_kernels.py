@@ -1,4 +1,4 @@
-"""Numba kernels for triangle–triangle collision detection (sort-and-sweep broad phase + 17-axis SAT).
+"""Numba kernels for triangle–triangle collision detection (uniform-grid broad phase + 17-axis SAT).
 
 All kernels work in float64 on one mesh: `vertices (V,3)`, `faces (F,3)` int64.
 """
@@ -51,15 +51,23 @@ def triangles_intersect(p: np.ndarray, q: np.ndarray, touching_collides: bool) -
     Axes: both normals, the 9 edge×edge cross products, and the 6 in-plane edge normals (n×e) that decide
     the coplanar / parallel-plane case. `touching_collides` decides projections that only touch.
     """
-    origin = p[0].copy()
-    lp = p - origin
-    lq = q - origin
+    scratch = np.empty((4, 3, 3))
+    return _triangles_intersect(p, q, touching_collides, scratch)
+
+
+@njit(cache=True)
+def _triangles_intersect(p: np.ndarray, q: np.ndarray, touching_collides: bool, scratch: np.ndarray) -> bool:
+    """`triangles_intersect` with a caller-provided `(4,3,3)` scratch buffer (no allocation)."""
+    lp = scratch[0]
+    lq = scratch[1]
+    ep = scratch[2]
+    eq = scratch[3]
     scale = 0.0
     for r in range(3):
         for c in range(3):
+            lp[r, c] = p[r, c] - p[0, c]
+            lq[r, c] = q[r, c] - p[0, c]
             scale = max(scale, abs(lp[r, c]), abs(lq[r, c]))
-    ep = np.empty((3, 3))
-    eq = np.empty((3, 3))
     for k in range(3):
         for c in range(3):
             ep[k, c] = lp[(k + 1) % 3, c] - lp[k, c]
@@ -161,6 +169,7 @@ def collide_mesh(vertices: np.ndarray, faces: np.ndarray, touching_collides: boo
     count = 0
     p = np.empty((3, 3))
     q = np.empty((3, 3))
+    scratch = np.empty((4, 3, 3))
     for a in range(num_faces):
         fa = order[a]
         hi0 = s_hi0[a]
@@ -176,7 +185,7 @@ def collide_mesh(vertices: np.ndarray, faces: np.ndarray, touching_collides: boo
                 for c in range(3):
                     p[r, c] = vertices[faces[fa, r], c]
                     q[r, c] = vertices[faces[fb, r], c]
-            if not triangles_intersect(p, q, touching_collides):
+            if not _triangles_intersect(p, q, touching_collides, scratch):
                 continue
             if count == capacity:
                 grown = np.empty((2 * capacity, 2), dtype=np.int64)
@@ -186,6 +195,132 @@ def collide_mesh(vertices: np.ndarray, faces: np.ndarray, touching_collides: boo
             out[count, 0] = min(fa, fb)
             out[count, 1] = max(fa, fb)
             count += 1
+    result = out[:count]
+    keys = result[:, 0] * num_faces + result[:, 1]
+    sort_idx = np.argsort(keys)
+    return result[sort_idx].copy()
+
+
+@njit(cache=True)
+def _append_pair(out: np.ndarray, count: int, fa: int, fb: int) -> np.ndarray:
+    if count == out.shape[0]:
+        grown = np.empty((2 * out.shape[0], 2), dtype=np.int64)
+        grown[:count] = out[:count]
+        out = grown
+    out[count, 0] = min(fa, fb)
+    out[count, 1] = max(fa, fb)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def collide_mesh_grid(
+    vertices: np.ndarray, faces: np.ndarray, touching_collides: bool, cell_factor: float = 1.5
+) -> np.ndarray:
+    """Same result as `collide_mesh`, with a uniform-grid broad phase.
+
+    Each triangle AABB is binned into the cells it overlaps (cell edge = `cell_factor` × mean AABB edge,
+    at most ~8 cells per face overall); a pair is tested only in the cell that holds the minimum corner
+    of its AABB intersection, so each pair is tested once.
+    """
+    num_faces = faces.shape[0]
+    if num_faces == 0:
+        return np.empty((0, 2), dtype=np.int64)
+    lo = np.empty((num_faces, 3))
+    hi = np.empty((num_faces, 3))
+    scene = 0.0
+    for f in range(num_faces):
+        for c in range(3):
+            a = vertices[faces[f, 0], c]
+            b = vertices[faces[f, 1], c]
+            d = vertices[faces[f, 2], c]
+            lo[f, c] = min(a, min(b, d))
+            hi[f, c] = max(a, max(b, d))
+            scene = max(scene, abs(lo[f, c]), abs(hi[f, c]))
+    pad = 1e-9 * scene
+    scene_lo = np.full(3, np.inf)
+    scene_hi = np.full(3, -np.inf)
+    mean_edge = 0.0
+    for f in range(num_faces):
+        edge = 0.0
+        for c in range(3):
+            lo[f, c] -= pad
+            hi[f, c] += pad
+            scene_lo[c] = min(scene_lo[c], lo[f, c])
+            scene_hi[c] = max(scene_hi[c], hi[f, c])
+            edge = max(edge, hi[f, c] - lo[f, c])
+        mean_edge += edge
+    mean_edge /= num_faces
+    span = scene_hi - scene_lo
+    cell = max(cell_factor * mean_edge, 1e-12 * max(span[0], max(span[1], span[2])) + 1e-300)
+    max_cells = 8 * num_faces + 64
+    dims = np.empty(3, dtype=np.int64)
+    while True:
+        total = 1
+        for c in range(3):
+            dims[c] = int(span[c] / cell) + 1
+            total *= dims[c]
+        if total <= max_cells:
+            break
+        cell *= 1.25
+    inv_cell = 1.0 / cell
+
+    cell_lo = np.empty((num_faces, 3), dtype=np.int64)
+    cell_hi = np.empty((num_faces, 3), dtype=np.int64)
+    counts = np.zeros(total + 1, dtype=np.int64)
+    for f in range(num_faces):
+        for c in range(3):
+            cell_lo[f, c] = min(int((lo[f, c] - scene_lo[c]) * inv_cell), dims[c] - 1)
+            cell_hi[f, c] = min(int((hi[f, c] - scene_lo[c]) * inv_cell), dims[c] - 1)
+        for ix in range(cell_lo[f, 0], cell_hi[f, 0] + 1):
+            for iy in range(cell_lo[f, 1], cell_hi[f, 1] + 1):
+                for iz in range(cell_lo[f, 2], cell_hi[f, 2] + 1):
+                    counts[(ix * dims[1] + iy) * dims[2] + iz + 1] += 1
+    for k in range(total):
+        counts[k + 1] += counts[k]
+    cursor = counts[:-1].copy()
+    entries = np.empty(counts[total], dtype=np.int64)
+    for f in range(num_faces):
+        for ix in range(cell_lo[f, 0], cell_hi[f, 0] + 1):
+            for iy in range(cell_lo[f, 1], cell_hi[f, 1] + 1):
+                for iz in range(cell_lo[f, 2], cell_hi[f, 2] + 1):
+                    key = (ix * dims[1] + iy) * dims[2] + iz
+                    entries[cursor[key]] = f
+                    cursor[key] += 1
+
+    out = np.empty((1024, 2), dtype=np.int64)
+    count = 0
+    p = np.empty((3, 3))
+    q = np.empty((3, 3))
+    scratch = np.empty((4, 3, 3))
+    for key in range(total):
+        start = counts[key]
+        stop = counts[key + 1]
+        if stop - start < 2:
+            continue
+        kz = key % dims[2]
+        ky = (key // dims[2]) % dims[1]
+        kx = key // (dims[1] * dims[2])
+        for u in range(start, stop):
+            fa = entries[u]
+            for w in range(u + 1, stop):
+                fb = entries[w]
+                if lo[fb, 0] > hi[fa, 0] or lo[fa, 0] > hi[fb, 0] or lo[fb, 1] > hi[fa, 1] \
+                        or lo[fa, 1] > hi[fb, 1] or lo[fb, 2] > hi[fa, 2] or lo[fa, 2] > hi[fb, 2]:
+                    continue
+                # Test the pair only in the cell of the minimum corner of the AABB intersection.
+                if max(cell_lo[fa, 0], cell_lo[fb, 0]) != kx or max(cell_lo[fa, 1], cell_lo[fb, 1]) != ky \
+                        or max(cell_lo[fa, 2], cell_lo[fb, 2]) != kz:
+                    continue
+                if _share_vertex(faces, fa, fb):
+                    continue
+                for r in range(3):
+                    for c in range(3):
+                        p[r, c] = vertices[faces[fa, r], c]
+                        q[r, c] = vertices[faces[fb, r], c]
+                if not _triangles_intersect(p, q, touching_collides, scratch):
+                    continue
+                out = _append_pair(out, count, fa, fb)
+                count += 1
     result = out[:count]
     keys = result[:, 0] * num_faces + result[:, 1]
     sort_idx = np.argsort(keys)

@@ -1,8 +1,9 @@
 """Exact triangle–triangle collision detection for (fused) hand meshes.
 
-`find_collisions` runs a numba sort-and-sweep broad phase on the triangle AABBs and an exact 17-axis
-separating-axis test (SAT) on the candidates; `find_collisions_bruteforce` does all-pairs AABB tests and the
-same SAT vectorised in torch (baseline and test reference). Both return, per sample, the pairs `(i, j)`,
+`find_collisions` runs a numba broad phase on the triangle AABBs (a uniform grid by default, or
+sort-and-sweep) and an exact 17-axis separating-axis test (SAT) on the candidates;
+`find_collisions_bruteforce` does all-pairs AABB tests and the same SAT vectorised in torch (baseline and
+test reference). Both return, per sample, the pairs `(i, j)`,
 `i < j`, of face indices whose triangles intersect, sorted; triangles that share a vertex *index* are never
 reported.
 
@@ -35,6 +36,9 @@ __all__ = [
     "fuse_meshes",
     "triangles_intersect",
 ]
+
+
+_BROAD_PHASES = {"grid": kernels.collide_mesh_grid, "sweep": kernels.collide_mesh}
 
 
 def _as_tensor(value: ArrayLike, name: str) -> torch.Tensor:
@@ -117,6 +121,7 @@ def find_collisions(
     *,
     touching_counts_as_collision: bool = False,
     num_threads: int | None = None,
+    broad_phase: str = "grid",
 ) -> list[torch.Tensor]:
     """Intersecting face pairs of each sample's mesh (self- and, for fused meshes, inter-mesh).
 
@@ -125,10 +130,14 @@ def find_collisions(
         faces: `(F,3)` integer indices.
         touching_counts_as_collision: also report touching pairs (see module docstring).
         num_threads: samples processed in parallel (default `numba.get_num_threads()`).
+        broad_phase: "grid" (uniform grid, default) or "sweep" (sort-and-sweep); same result.
 
     Returns:
         B int64 tensors `(K_b,2)` on the vertices' device, rows `(i, j)` with `i < j`, sorted.
     """
+    if broad_phase not in _BROAD_PHASES:
+        raise ValueError(f"broad_phase must be one of {sorted(_BROAD_PHASES)}, got {broad_phase!r}")
+    kernel = _BROAD_PHASES[broad_phase]
     vertices_t, faces_t = _validate(vertices, faces)
     device = vertices_t.device
     vertices_np = np.ascontiguousarray(vertices_t.detach().to("cpu", torch.float64).numpy())
@@ -137,7 +146,7 @@ def find_collisions(
     workers = min(num_samples, num_threads if num_threads is not None else numba.get_num_threads())
 
     def run(b: int) -> np.ndarray:
-        return kernels.collide_mesh(vertices_np[b], faces_np, touching_counts_as_collision)
+        return kernel(vertices_np[b], faces_np, touching_counts_as_collision)
 
     if workers > 1:
         with ThreadPoolExecutor(max_workers=workers) as pool:
