@@ -10,6 +10,8 @@ from .stream import EventStream
 _EXPORTS = {
     "read_events": "readers",
     "iter_event_chunks": "readers",
+    "write_events": "readers",
+    "read_ev2hands_r": "readers",
     "iter_windows": "windows",
     "window_bounds": "windows",
     "count_window_bounds": "windows",
