@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import lightning as L
 import pytest
 import torch
 
 from ev2hands.data.datamodules import EpochSampler, SyntheticEventsDataModule
 from ev2hands.data.synthetic import DatasetNotFoundError
+from ev2hands.events.augment import EventAugmentation
 
 
 def test_epoch_sampler_shuffles_per_epoch_and_carries_the_epoch() -> None:
@@ -71,3 +73,48 @@ def test_synthetic_datamodule_representations(tiny_dataset: Path, representation
     expected = (2, 32, 4) if representation == "raw" else (2, 2, 260, 346)
     assert tuple(batch["events"].shape) == expected
     assert batch["has_seg"].tolist() == [representation == "raw"] * 2
+
+
+class _RecordingModule(L.LightningModule):
+    """Minimal model that records the item order Lightning feeds it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.layer = torch.nn.Linear(5, 1)
+        self.train_orders: dict[int, list[int]] = {}
+        self.val_orders: list[list[int]] = []
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        self.train_orders.setdefault(self.current_epoch, []).extend(batch["index"].tolist())
+        return self.layer(batch["events"]).mean()
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        if batch_idx == 0:
+            self.val_orders.append([])
+        self.val_orders[-1].extend(batch["index"].tolist())
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        return torch.optim.SGD(self.parameters(), lr=0.0)
+
+
+def test_lightning_fit_reshuffles_each_epoch_and_keeps_val_order(tiny_dataset: Path, tmp_path: Path) -> None:
+    dm = SyntheticEventsDataModule(tiny_dataset, batch_size=8, num_points=32)
+    model = _RecordingModule()
+    trainer = L.Trainer(max_epochs=2, limit_train_batches=3, limit_val_batches=2, logger=False,
+                        enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                        num_sanity_val_steps=0, accelerator="cpu", default_root_dir=tmp_path)  # fmt: skip
+    trainer.fit(model, datamodule=dm)
+    assert model.train_orders[0] != model.train_orders[1]
+    assert len(model.val_orders) == 2 and model.val_orders[0] == model.val_orders[1] == list(range(16))
+
+
+def test_augment_mapping_builds_event_augmentation(tiny_dataset: Path) -> None:
+    dm = SyntheticEventsDataModule(
+        tiny_dataset, augment={"noise_fraction": 0.1, "window_scale_range": [0.8, 1.2]}
+    )
+    assert isinstance(dm.augment, EventAugmentation) and dm.augment.window_scale_range == (0.8, 1.2)
+    dm.setup("fit")
+    assert dm.train_set.augment is dm.augment and dm.val_set.augment is None
+    assert SyntheticEventsDataModule(tiny_dataset, augment={}).augment is None
+    with pytest.raises(ValueError, match="unknown option"):
+        SyntheticEventsDataModule(tiny_dataset, augment={"noise": 0.1})

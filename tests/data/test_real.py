@@ -11,7 +11,9 @@ import torch
 
 from ev2hands.data.datamodules import RealEventsDataModule
 from ev2hands.data.real import RealEventsDataset, parse_recording_name
-from ev2hands.data.targets import frame_times_from_index, nearest_frame
+from ev2hands.data.targets import nearest_frame
+from ev2hands.events.augment import EventAugmentation
+from ev2hands.events.readers import read_ev2hands_r
 
 from .conftest import HEIGHT, K_REAL, WIDTH, make_real_pickle
 
@@ -23,23 +25,19 @@ def test_parse_recording_name() -> None:
     assert parse_recording_name("demo.pickle") == ("demo", None)
 
 
-def test_frame_times_from_frame_index() -> None:
-    t = np.array([10, 12, 20, 26, 40, 44, 50], np.int64)
-    fi = np.array([0, 0, 1, 1, 3, 3, -1])
-    times = frame_times_from_index(t, fi, num_frames=5)
-    np.testing.assert_allclose(times[[0, 1, 3]], [11.0, 23.0, 42.0])
-    assert times[2] == pytest.approx(32.5)  # carried by no event: interpolated between frames 1 and 3
-    assert np.isnan(times[4])  # after the last carried frame: unknown
-    assert nearest_frame(times[:4], np.array([0, 17, 18, 100])).tolist() == [0, 0, 1, 3]
+def test_nearest_frame() -> None:
+    frame_t = np.array([11.0, 23.0, 32.5, 42.0])
+    assert nearest_frame(frame_t, np.array([0, 17, 18, 28, 100])).tolist() == [0, 0, 1, 2, 3]
 
 
 def test_real_items_targets(tmp_path: Path) -> None:
     path = tmp_path / "subject_7_event.pickle"
     data = make_real_pickle(path, seed=3, num_frames=12)
     ds = RealEventsDataset([path], num_points=256)
-    ev = data["events"]
-    t, frame_index = ev[:, 2].astype(np.int64), ev[:, 4].astype(np.int64)
-    frame_t = np.array([0.5 * (t[frame_index == f].min() + t[frame_index == f].max()) for f in range(12)])
+    t = data["events"][:, 2].astype(np.int64)
+    frame_t = read_ev2hands_r(path).frame_times_us
+    # frames are 33 333 µs apart in the fixture; the reader's frame times are the frames' first events
+    np.testing.assert_allclose(np.diff(frame_t), 33_333, atol=50)
     missing_seen = 0
     for i in range(0, len(ds), 7):
         item = ds[i]
@@ -53,12 +51,13 @@ def test_real_items_targets(tmp_path: Path) -> None:
         np.testing.assert_array_equal(item["present"].numpy(), present)
         np.testing.assert_allclose(item["joints"].numpy(), joints_m, atol=1e-6)
         uvw = joints_m @ K_REAL.T
-        uv = uvw[..., :2] / uvw[..., 2:]
+        uv = uvw[..., :2] / np.where(present[:, None, None], uvw[..., 2:], 1.0)
         np.testing.assert_allclose(item["joints_2d"].numpy()[present], uv[present], atol=1e-3)
         assert np.all(item["joints_2d"].numpy()[~present] == 0)
         missing_seen += int(not present[0])
         s, e = int(ds.index.start[i]), int(ds.index.end[i])
-        assert e - s >= 2048 and t[s:e].max() < item["t_end_us"]  # Ev2Hands-R rule, extended backwards
+        # Ev2Hands-R rule, extended backwards (only windows at the very start may hold fewer events)
+        assert (e - s >= 2048 or s == 0) and t[s:e].max() < item["t_end_us"]
     assert missing_seen > 0
 
 
@@ -155,3 +154,13 @@ def test_aedat4_without_gt_file(tmp_path: Path) -> None:
     _write_aedat4(tmp_path / "subject_1.aedat4", t, t % WIDTH, t % HEIGHT, t % 2)
     with pytest.raises(FileNotFoundError, match=r"subject_1\.npz"):
         RealEventsDataset([tmp_path / "subject_1.aedat4"])
+
+
+def test_real_training_augmentation(real_dir: Path) -> None:
+    path = real_dir / "subject_3_event.pickle"
+    plain = RealEventsDataset([path], representation="raw", train=True, num_points=128)
+    flipped = RealEventsDataset([path], representation="raw", train=True, num_points=128,
+                                augment=EventAugmentation(polarity_flip_prob=1.0))  # fmt: skip
+    a, b = plain[(1, 10)], flipped[(1, 10)]
+    assert torch.equal(b["events"][:, 3], -a["events"][:, 3]) and torch.equal(b["joints"], a["joints"])
+    assert not torch.equal(plain[(2, 10)]["events"], a["events"])  # the epoch changes the resampling

@@ -16,6 +16,7 @@ from torch.utils.data import DataLoader
 from ev2hands.data.collate import collate_event_batch
 from ev2hands.data.synthetic import DatasetNotFoundError, SyntheticEventsDataset
 from ev2hands.data.windows import item_seed
+from ev2hands.events.augment import EventAugmentation
 from ev2hands.events.representations import raw_points
 
 from .conftest import HEIGHT, K_SYNTH, NUM_PCA, WIDTH, ShardSpec, write_dataset
@@ -260,3 +261,61 @@ def test_bad_manifest_format(tmp_path: Path, tiny_dataset: Path) -> None:
     (root / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(ValueError, match="format_version"):
         SyntheticEventsDataset(root, "val")
+
+
+def test_event_augmentation_changes_training_items_exactly(tiny_dataset: Path) -> None:
+    plain = SyntheticEventsDataset(tiny_dataset, "val", representation="raw", train=True)
+    flipped = SyntheticEventsDataset(
+        tiny_dataset,
+        "val",
+        representation="raw",
+        train=True,
+        augment=EventAugmentation(polarity_flip_prob=1.0),
+    )
+    a, b = plain[(2, 5)], flipped[(2, 5)]
+    assert torch.equal(b["events"][:, 3], -a["events"][:, 3])
+    assert torch.equal(b["events"][:, :3], a["events"][:, :3])
+    assert torch.equal(flipped[(2, 5)]["events"], b["events"])  # seeded by (seed, epoch, index)
+    evaluation = SyntheticEventsDataset(
+        tiny_dataset, "val", representation="raw", augment=EventAugmentation(polarity_flip_prob=1.0)
+    )
+    assert torch.equal(
+        evaluation[5]["events"],
+        SyntheticEventsDataset(tiny_dataset, "val", representation="raw")[5]["events"],
+    )
+
+
+def test_window_speed_jitter_recuts_the_window(tiny_dataset: Path) -> None:
+    seen = []
+
+    class Recorder:
+        base = EventAugmentation(window_scale_range=(1.5, 1.5))
+
+        def window_us(self, window_us, rng):
+            return self.base.window_us(window_us, rng)
+
+        def apply(self, stream, rng, t_window=None):
+            seen.append((stream, t_window))
+            return stream
+
+    ds = SyntheticEventsDataset(tiny_dataset, "val", train=True, augment=Recorder())
+    i = 8
+    t_end = int(ds[i]["t_end_us"])
+    stream, t_window = seen[-1]
+    assert t_window == (t_end - 3000, t_end)
+    seq = int(ds.index.sequence[i])
+    with h5py.File(tiny_dataset / "val-00000.h5", "r") as f:
+        off = f["sequences/event_offset"][:]
+        t = f["events/t"][off[seq] : off[seq + 1]]
+    np.testing.assert_array_equal(stream.t, t[(t >= t_end - 3000) & (t < t_end)])
+
+
+def test_noise_augmentation_adds_no_class_points(tiny_dataset: Path) -> None:
+    ds = SyntheticEventsDataset(
+        tiny_dataset, "val", train=True, augment=EventAugmentation(noise_fraction=1.0), num_points=1024
+    )
+    labels = ds[(0, 3)]["point_labels"].numpy()
+    clean = SyntheticEventsDataset(tiny_dataset, "val", train=True, num_points=1024)[(0, 3)][
+        "point_labels"
+    ].numpy()
+    assert np.mean(labels == 3) > np.mean(clean == 3) + 0.2

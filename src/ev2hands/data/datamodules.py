@@ -52,14 +52,23 @@ class EpochSampler(Sampler):
 
 
 def build_augment(augment: Augment | Mapping[str, Any] | None) -> Augment | None:
-    """``None``, a callable ``augment(stream, rng) -> stream``, or a config mapping for
-    :func:`ev2hands.events.augment.build_augment` (e.g. ``{"noise_rate": 0.03, "polarity_swap": 0.1}``)."""
-    if augment is None or callable(augment):
+    """``None``, an ``EventAugmentation`` / callable ``augment(stream, rng) -> stream``, or a mapping of
+    :class:`ev2hands.events.augment.EventAugmentation` fields (e.g. ``{"noise_fraction": 0.03,
+    "polarity_swap_prob": 0.1, "window_scale_range": [0.8, 1.25]}``; an empty mapping: no augmentation)."""
+    if augment is None or callable(augment) or hasattr(augment, "apply"):
         return augment
     if isinstance(augment, Mapping):
-        from ev2hands.events import augment as event_augment
+        from ev2hands.events.augment import EventAugmentation
 
-        return event_augment.build_augment(**dict(augment))
+        options = dict(augment)
+        if not options:
+            return None
+        if options.get("window_scale_range") is not None:
+            options["window_scale_range"] = tuple(options["window_scale_range"])
+        try:
+            return EventAugmentation(**options)
+        except TypeError as exc:
+            raise ValueError(f"augment: unknown option(s) in {sorted(options)} ({exc})") from exc
     raise ValueError(f"augment must be None, a callable or a mapping, got {type(augment).__name__}")
 
 

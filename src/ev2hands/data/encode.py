@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
-__all__ = ["REPRESENTATIONS", "encode_window"]
+from ev2hands.events.stream import EventStream
+
+__all__ = ["REPRESENTATIONS", "augment_window", "encode_window", "jittered_window_us"]
 
 REPRESENTATIONS = ("ec", "raw", "lnes")
 
@@ -56,3 +60,23 @@ def encode_window(
     if point_labels is not None:
         point_labels = np.asarray(point_labels, dtype=np.int64)
     return events, point_labels
+
+
+def augment_window(
+    augment: Any, stream: EventStream, rng: np.random.Generator, t_window: tuple[int, int] | None
+) -> EventStream:
+    """Apply a training augmentation to a window's raw events.
+
+    ``augment`` is an :class:`ev2hands.events.augment.EventAugmentation` (its ``apply(stream, rng, t_window)``
+    is used, noise and time jitter bounded by ``t_window``) or any callable ``augment(stream, rng)``. If the
+    augmentation leaves no event (e.g. dropout), the window's original events are kept.
+    """
+    out = augment.apply(stream, rng, t_window=t_window) if hasattr(augment, "apply") else augment(stream, rng)
+    return out if len(out) else stream
+
+
+def jittered_window_us(augment: Any, window_us: int, rng: np.random.Generator) -> int:
+    """Window length (µs) after the augmentation's speed jitter (``EventAugmentation.window_us``), if any."""
+    if augment is not None and hasattr(augment, "window_us"):
+        return int(augment.window_us(window_us, rng))
+    return int(window_us)

@@ -23,9 +23,9 @@ from torch.utils.data import Dataset
 
 from ev2hands.events.stream import EventStream
 
-from .encode import check_representation, encode_window
+from .encode import augment_window, check_representation, encode_window, jittered_window_us
 from .synthetic import Augment
-from .targets import frame_times_from_index, hands_present, nearest_frame, project_joints
+from .targets import hands_present, nearest_frame, project_joints
 from .windows import WindowIndex, item_seed, sequence_windows
 
 __all__ = [
@@ -110,9 +110,8 @@ def _load_pickle_recording(path: Path, undistort: bool) -> _Loaded:
     from ev2hands.events.readers import read_ev2hands_r
 
     rec = read_ev2hands_r(path, undistort=undistort)
-    joints = np.asarray(rec.joints, dtype=np.float32)
-    frame_t = frame_times_from_index(rec.stream.t, rec.frame_index, len(joints))
-    return rec.stream, frame_t, joints, rec.K, rec.dist
+    frame_t = np.asarray(rec.frame_times_us, dtype=np.float64)
+    return rec.stream, frame_t, np.asarray(rec.joints, dtype=np.float32), rec.camera_matrix, rec.dist
 
 
 def _load_aedat4_recording(path: Path, undistort: bool) -> _Loaded:
@@ -173,9 +172,10 @@ class RealEventsDataset(Dataset):
 
     Windows: ``window_us`` long every ``stride_us`` and at least ``min_events`` events (the Ev2Hands-R rule;
     see :func:`ev2hands.events.windows.window_bounds`). Target: the GT frame whose time is nearest to the
-    window's ``t_end_us`` (pickles: frame times from the per-event ``frame_index``, see
-    :func:`~ev2hands.data.targets.frame_times_from_index`); windows farther than ``max_frame_offset_us``
-    (default: the median frame period) from every frame are dropped and counted in ``num_unmatched_windows``.
+    window's ``t_end_us`` (pickles: ``frame_times_us`` of :func:`ev2hands.events.readers.read_ev2hands_r`,
+    a least-squares line through the first event time of every frame index); windows farther than
+    ``max_frame_offset_us`` (default: the median frame period) from every frame are dropped and counted in
+    ``num_unmatched_windows``.
     2D targets come from the recording's own ``K``. No MANO parameters and no segmentation labels.
 
     ``__getitem__`` is a pure function of ``(index, seed)`` (and the epoch when ``train=True``). Recordings
@@ -211,6 +211,8 @@ class RealEventsDataset(Dataset):
         self.seed = int(seed)
         self.train = bool(train)
         self.lnes_window_us = int(lnes_window_us)
+        self.window_us = int(window_us)
+        self.min_events = None if min_events is None else int(min_events)
         self.epoch = 0
         self._recordings: dict[int, Recording] = {}
         parts = []
@@ -298,14 +300,25 @@ class RealEventsDataset(Dataset):
         number = int(self.index.source[i])
         rec = self.recording(number)
         s, e, frame = int(self.index.start[i]), int(self.index.end[i]), int(self.index.target[i])
-        stream = rec.stream[s:e]
+        t_end = int(self.index.t_end_us[i])
         seed = item_seed(self.seed, i, epoch if self.train else None)
-        if self.train and self.augment is not None:
-            stream = self.augment(stream, np.random.default_rng(seed))
+        augment = self.augment if self.train else None
+        if augment is not None and self.representation != "lnes":
+            rng = np.random.default_rng(seed)
+            t_from = t_end - jittered_window_us(augment, self.window_us, rng)
+            if t_from != t_end - self.window_us:
+                s = int(np.searchsorted(rec.stream.t[:e], t_from, side="left"))
+                if self.min_events is not None:
+                    s = min(s, max(e - self.min_events, 0))
+                s = min(s, e - 1)
+            stream = rec.stream[s:e]
+            stream = augment_window(augment, stream, rng, (min(t_from, int(stream.t[0])), t_end))
+        else:
+            stream = rec.stream[s:e]
         events, _ = encode_window(
             stream.x, stream.y, stream.t, stream.p, rec.stream.width, rec.stream.height,
             representation=self.representation, num_points=self.num_points, counts=self.counts, seed=seed,
-            lnes_window_us=self.lnes_window_us, t_end_us=int(self.index.t_end_us[i]),
+            lnes_window_us=self.lnes_window_us, t_end_us=t_end,
         )  # fmt: skip
         present = rec.present[frame].copy()
         joints = rec.joints[frame].copy()
@@ -315,7 +328,7 @@ class RealEventsDataset(Dataset):
             "present": torch.from_numpy(present),
             "joints_2d": torch.from_numpy(project_joints(joints, rec.K, present)),
             "K": torch.from_numpy(rec.K.astype(np.float32)),
-            "t_end_us": int(self.index.t_end_us[i]),
+            "t_end_us": t_end,
             "index": i,
             "recording": rec.name,
             "subject": rec.subject,

@@ -16,7 +16,7 @@ from torch.utils.data import Dataset
 
 from ev2hands.events.stream import EventStream
 
-from .encode import check_representation, encode_window
+from .encode import augment_window, check_representation, encode_window, jittered_window_us
 from .targets import project_joints, zero_missing_hands
 from .windows import WindowIndex, item_seed, sequence_windows
 
@@ -28,8 +28,9 @@ FORMAT_VERSION = 1
 EVENT_FIELDS = ("x", "y", "t", "p", "label")
 GT_FIELDS = ("t", "joints", "present", "global_orient", "hand_pose", "betas", "transl", "action", "sequence")
 
-#: ``augment(stream, rng) -> stream``: a training-time augmentation of a window's raw events.
-Augment = Callable[[EventStream, np.random.Generator], EventStream]
+#: A training-time augmentation of a window's raw events: an ``ev2hands.events.augment.EventAugmentation``
+#: or any callable ``augment(stream, rng) -> stream``.
+Augment = Callable[[EventStream, np.random.Generator], EventStream] | Any
 
 
 class DatasetNotFoundError(FileNotFoundError):
@@ -77,6 +78,7 @@ class _ShardInfo:
     sequence_id: np.ndarray  # (S,) value of gt/sequence of each sequence
     sequence_action: np.ndarray  # (S,)
     sequence_subject: np.ndarray  # (S,)
+    event_offset: np.ndarray  # (S+1,)
 
 
 class SyntheticEventsDataset(Dataset):
@@ -97,7 +99,9 @@ class SyntheticEventsDataset(Dataset):
         window: ``"time"`` (``window_us`` every ``stride_us``, extended to ``min_events``) or ``"count"``
             (``count`` events every ``count_stride`` events, default ``count``).
         num_points, counts: ``M`` and the EC count channels (``"raw"`` or ``"normalized"``).
-        augment: ``augment(stream, rng) -> stream`` applied to the raw events when ``train=True``.
+        augment: an ``EventAugmentation`` (or a callable ``augment(stream, rng) -> stream``) applied to the
+            raw events when ``train=True``; its ``window_scale_range`` re-cuts time windows as
+            ``[t_end - w', t_end)`` (looking back at most the window's own number of events).
         seed: base seed; item ``i`` uses ``item_seed(seed, i)`` in evaluation and
             ``item_seed(seed, i, epoch)`` in training (see :meth:`set_epoch`).
     """
@@ -130,6 +134,9 @@ class SyntheticEventsDataset(Dataset):
         self.seed = int(seed)
         self.train = bool(train)
         self.lnes_window_us = int(lnes_window_us)
+        self.window = window
+        self.window_us = int(window_us)
+        self.min_events = None if min_events is None else int(min_events)
         self.epoch = 0
         self.manifest = load_manifest(self.root)
         manifest_path = self.root / MANIFEST_NAME
@@ -253,7 +260,7 @@ class SyntheticEventsDataset(Dataset):
                     num_empty=num_empty,
                 )
             )
-        info = _ShardInfo(name, K, width, height, seq_ids, actions, subjects)
+        info = _ShardInfo(name, K, width, height, seq_ids, actions, subjects, event_offset)
         return info, WindowIndex.concatenate(parts)
 
     def __len__(self) -> int:
@@ -278,6 +285,14 @@ class SyntheticEventsDataset(Dataset):
             self._files[number] = handle
         return handle
 
+    def _recut_start(self, t: Any, seq_start: int, start: int, end: int, t_from: int) -> int:
+        """Start index of ``[t_from, t_end)`` (re-cut window), looking back at most ``end - start`` events."""
+        lo = max(seq_start, start - (end - start))
+        new_start = lo + int(np.searchsorted(np.asarray(t[lo:end]), t_from, side="left"))
+        if self.min_events is not None:
+            new_start = min(new_start, max(end - self.min_events, seq_start))
+        return min(new_start, end - 1)
+
     def __getitem__(self, index: int | tuple[int, int]) -> dict[str, Any]:
         """Item ``index`` (or ``(epoch, index)`` from :class:`~ev2hands.data.datamodules.EpochSampler`)."""
         epoch, i = (int(index[0]), int(index[1])) if isinstance(index, tuple) else (self.epoch, int(index))
@@ -290,18 +305,27 @@ class SyntheticEventsDataset(Dataset):
         shard = self.shards[number]
         f = self._file(number)
         ev = f["events"]
+        t_end = int(self.index.t_end_us[i])
+        seed = item_seed(self.seed, i, epoch if self.train else None)
+        rng = np.random.default_rng(seed)
+        augment = self.augment if self.train else None
+        t_from = None
+        if self.window == "time" and self.representation != "lnes":
+            t_from = t_end - jittered_window_us(augment, self.window_us, rng)
+            if t_from != t_end - self.window_us:
+                s = self._recut_start(ev["t"], int(shard.event_offset[seq]), s, e, t_from)
         stream = EventStream(
             x=ev["x"][s:e], y=ev["y"][s:e], t=ev["t"][s:e], p=ev["p"][s:e],
             width=shard.width, height=shard.height, label=ev["label"][s:e],
         )  # fmt: skip
-        seed = item_seed(self.seed, i, epoch if self.train else None)
-        if self.train and self.augment is not None:
-            stream = self.augment(stream, np.random.default_rng(seed))
+        if augment is not None:
+            t_window = None if t_from is None else (min(t_from, int(stream.t[0])), t_end)
+            stream = augment_window(augment, stream, rng, t_window)
         events, point_labels = encode_window(
             stream.x, stream.y, stream.t, stream.p, shard.width, shard.height,
             representation=self.representation, num_points=self.num_points, counts=self.counts,
             seed=seed, labels=stream.label, lnes_window_us=self.lnes_window_us,
-            t_end_us=int(self.index.t_end_us[i]),
+            t_end_us=t_end,
         )  # fmt: skip
         gt = f["gt"]
         present = np.asarray(gt["present"][g], dtype=bool)
@@ -315,7 +339,7 @@ class SyntheticEventsDataset(Dataset):
             "present": torch.from_numpy(present.copy()),
             "joints_2d": torch.from_numpy(project_joints(hands["joints"], shard.K, present)),
             "K": torch.from_numpy(shard.K.astype(np.float32)),
-            "t_end_us": int(self.index.t_end_us[i]),
+            "t_end_us": t_end,
             "index": i,
             "shard": shard.file,
             "sequence": int(shard.sequence_id[seq]),

@@ -11,7 +11,6 @@ import numpy as np
 __all__ = [
     "IGNORE_INDEX",
     "MANO_KEYS",
-    "frame_times_from_index",
     "hands_present",
     "nearest_frame",
     "project_joints",
@@ -95,36 +94,3 @@ def nearest_frame(frame_t_us: np.ndarray, query_t_us: np.ndarray) -> np.ndarray:
     left = np.clip(right - 1, 0, len(frame_t) - 1)
     pick_left = np.abs(query - frame_t[left]) <= np.abs(frame_t[right] - query)
     return np.where(pick_left, left, right).astype(np.int64)
-
-
-def frame_times_from_index(t_us: np.ndarray, frame_index: np.ndarray, num_frames: int) -> np.ndarray:
-    """Time of each mocap frame from the per-event frame index of an Ev2Hands-R stream.
-
-    A frame's time is the midpoint of the first and last event that carry its index (the stream is sorted by
-    time). Frames that no event carries but that lie between carried frames get times interpolated linearly
-    in the frame index; frames before the first or after the last carried frame are NaN (never matched).
-
-    Args:
-        t_us: ``(N,)`` event times, non-decreasing (µs).
-        frame_index: ``(N,)`` integer frame index per event; values outside ``[0, num_frames)`` are ignored.
-        num_frames: number of GT frames ``F``.
-
-    Returns:
-        ``(F,)`` float64 frame times (µs), NaN where unknown.
-    """
-    t_us = np.asarray(t_us)
-    frame_index = np.asarray(frame_index).astype(np.int64, copy=False)
-    if t_us.shape != frame_index.shape:
-        raise ValueError(f"frame_index must have the shape of t {t_us.shape}, got {frame_index.shape}")
-    valid = (frame_index >= 0) & (frame_index < num_frames)
-    fi, tv = frame_index[valid], t_us[valid]
-    times = np.full(num_frames, np.nan)
-    if not len(fi):
-        return times
-    frames, first = np.unique(fi, return_index=True)
-    _, last_rev = np.unique(fi[::-1], return_index=True)
-    last = len(fi) - 1 - last_rev
-    times[frames] = 0.5 * (tv[first].astype(np.float64) + tv[last].astype(np.float64))
-    inside = np.arange(frames[0], frames[-1] + 1)
-    times[inside] = np.interp(inside, frames, times[frames])
-    return times
