@@ -36,7 +36,8 @@ def cpu_model() -> str:
     return platform.processor() or "unknown"
 
 
-def median_seconds(fn: Callable[[], object], repeats: int, warmup: int = 3) -> float:
+def median_seconds(fn: Callable[[], object], repeats: int, warmup: int = 3) -> tuple[float, float]:
+    """(median, minimum) wall time of `fn` in seconds after `warmup` calls."""
     for _ in range(warmup):
         fn()
     samples = []
@@ -44,7 +45,7 @@ def median_seconds(fn: Callable[[], object], repeats: int, warmup: int = 3) -> f
         start = time.perf_counter()
         fn()
         samples.append(time.perf_counter() - start)
-    return statistics.median(samples)
+    return statistics.median(samples), min(samples)
 
 
 def place_in_contact(left: torch.Tensor, right: torch.Tensor, faces: torch.Tensor, depth_m: float,
@@ -123,7 +124,8 @@ def main() -> None:
     num_pairs = pairs.shape[0]
     fast = median_seconds(lambda: find_collisions(vertices32, faces), args.repeats)
     sweep = median_seconds(lambda: find_collisions(vertices32, faces, broad_phase="sweep"), args.repeats)
-    fast_batch = median_seconds(lambda: find_collisions(batch, faces), max(5, args.repeats // 16)) / 16
+    fast_batch = tuple(t / 16 for t in median_seconds(lambda: find_collisions(batch, faces),
+                                                      max(5, args.repeats // 16)))
     brute = median_seconds(lambda: find_collisions_bruteforce(vertices32, faces), max(5, args.repeats // 20),
                            warmup=1)
     assert torch.equal(find_collisions_bruteforce(vertices32, faces)[0], pairs)
@@ -152,21 +154,23 @@ def main() -> None:
     print(f"scene: {description}; {num_pairs} colliding pairs "
           f"({num_pairs / faces.shape[0] * 100:.2f} % of {faces.shape[0]} faces), float32 input")
     print()
-    print(f"{'what':58s} {'ms/frame':>10s} {'vs brute':>9s}")
+    print(f"{'what':58s} {'median ms':>10s} {'min ms':>8s} {'vs brute':>9s}")
     rows = [
         ("find_collisions_bruteforce (torch all-pairs AABB + SAT), B=1", brute),
         ("find_collisions (numba grid + SAT), B=1", fast),
         ("find_collisions (numba sort-and-sweep + SAT), B=1", sweep),
         ("find_collisions (numba grid + SAT), B=16, per frame", fast_batch),
     ]
-    for name, seconds in rows:
-        print(f"{name:58s} {seconds * 1e3:10.3f} {brute / seconds:9.1f}")
-    goal = "met" if fast <= 5e-3 else "NOT met"
-    print(f"goal <= 5 ms/frame on one core: {goal}")
+    for name, (median, best) in rows:
+        print(f"{name:58s} {median * 1e3:10.3f} {best * 1e3:8.3f} {brute[0] / median:9.1f}")
+    goal = "met" if fast[0] <= 5e-3 else "NOT met"
+    print(f"goal <= 5 ms/frame on one core (median, B=1): {goal}; ratio = brute median / median")
     print()
-    print(f"{'PenetrationLoss forward+backward':40s} {'B':>3s} {'total ms':>10s} {'loss only ms':>13s}")
+    print(f"{'PenetrationLoss forward+backward, median (min) ms':50s} {'B':>3s} {'with detection':>16s} "
+          f"{'pairs given':>16s}")
     for size, total, only in loss_rows:
-        print(f"{'(detection included / pairs given)':40s} {size:3d} {total * 1e3:10.2f} {only * 1e3:13.2f}")
+        print(f"{'':50s} {size:3d} {total[0] * 1e3:8.2f} ({total[1] * 1e3:5.2f}) "
+              f"{only[0] * 1e3:8.2f} ({only[1] * 1e3:5.2f})")
 
 
 if __name__ == "__main__":

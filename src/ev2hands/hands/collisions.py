@@ -209,11 +209,16 @@ def find_collisions_bruteforce(
         candidates = []
         for start in range(0, num_faces, block_rows):
             stop = min(start + block_rows, num_faces)
-            overlap = ((lo[start:stop, None] <= hi[None]) & (lo[None] <= hi[start:stop, None])).all(-1)
+            # All pairs on x first, then y and z on the survivors (same result as all three at once).
+            lo_x, hi_x = lo[start:stop, None, 0], hi[start:stop, None, 0]
+            overlap = (lo_x <= hi[None, :, 0]) & (lo[None, :, 0] <= hi_x)
             rows = torch.arange(start, stop, device=overlap.device)[:, None]
             overlap &= torch.arange(num_faces, device=overlap.device)[None] > rows
-            candidates.append(overlap.nonzero() + torch.tensor([start, 0], device=overlap.device))
-        pairs = torch.cat(candidates) if candidates else torch.empty((0, 2), dtype=torch.int64)
+            block = overlap.nonzero() + torch.tensor([start, 0], device=overlap.device)
+            a, b = block[:, 0], block[:, 1]
+            candidates.append(block[((lo[a, 1:] <= hi[b, 1:]) & (lo[b, 1:] <= hi[a, 1:])).all(-1)])
+        pairs = torch.cat(candidates) if candidates else torch.empty((0, 2), dtype=torch.int64,
+                                                                      device=vertices_t.device)
         shared = (faces_t[pairs[:, 0], :, None] == faces_t[pairs[:, 1], None, :]).flatten(1).any(1)
         pairs = pairs[~shared]
         hit = _sat_torch(triangles[pairs[:, 0]], triangles[pairs[:, 1]], touching_counts_as_collision)
