@@ -106,18 +106,14 @@ def main() -> None:
     events = simulate_events(video, t_us, threshold_pos=threshold, threshold_neg=threshold)
     baseline_events = plain_numba_esim(video, t_us, threshold)
     labels = (video > np.log(0.3)).astype(np.uint8)
-    rows = []
-    t_ours = _best_of(
-        lambda: simulate_events(video, t_us, threshold_pos=threshold, threshold_neg=threshold), args.repeats
-    )
-    rows.append(("ev2hands simulate_events (numba)", t_ours, len(events)))
-    t_lab = _best_of(
-        lambda: simulate_events(video, t_us, threshold_pos=threshold, threshold_neg=threshold, labels=labels),
-        args.repeats,
-    )
-    rows.append(("  + per-event labels", t_lab, len(events)))
-    t_noise = _best_of(
-        lambda: simulate_events(
+    cases = {
+        "ev2hands simulate_events (numba)": lambda: simulate_events(
+            video, t_us, threshold_pos=threshold, threshold_neg=threshold
+        ),
+        "  + per-event labels": lambda: simulate_events(
+            video, t_us, threshold_pos=threshold, threshold_neg=threshold, labels=labels
+        ),
+        "  + sigma 0.03, shot 1 Hz, leak 0.1 Hz": lambda: simulate_events(
             video,
             t_us,
             threshold_pos=threshold,
@@ -126,11 +122,22 @@ def main() -> None:
             shot_noise_hz=1.0,
             leak_hz=0.1,
         ),
-        args.repeats,
-    )
-    rows.append(("  + sigma 0.03, shot 1 Hz, leak 0.1 Hz", t_noise, len(events)))
-    t_base = _best_of(lambda: plain_numba_esim(video, t_us, threshold), args.repeats)
-    rows.append(("baseline: plain numba ESIM loop", t_base, len(baseline_events[0])))
+        "baseline: plain numba ESIM loop": lambda: plain_numba_esim(video, t_us, threshold),
+    }
+    # interleaved repeats, best of each: a shared/loaded machine then biases all cases alike
+    best = dict.fromkeys(cases, np.inf)
+    for fn in cases.values():
+        fn()
+    for _ in range(args.repeats):
+        for name, fn in cases.items():
+            start = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - start)
+    t_base = best["baseline: plain numba ESIM loop"]
+    rows = [
+        (name, seconds, len(baseline_events[0]) if name.startswith("baseline") else len(events))
+        for name, seconds in best.items()
+    ]
     ref_frames = min(args.frames, 21)
     t_ref = _best_of(
         lambda: simulate_events_reference(
