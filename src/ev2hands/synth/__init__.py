@@ -11,6 +11,14 @@ _EXPORTS = {
     "EventSimulator": "esim",
     "PinholeCamera": "camera",
     "rasterize": "raster",
+    "MotionSequence": "motion",
+    "HandMotion": "motion",
+    "ACTIONS": "actions",
+    "make_action": "actions",
+    "Subject": "subjects",
+    "make_subjects": "subjects",
+    "split_of_subject": "subjects",
+    "interhand_sequences": "interhand",
 }
 
 __all__ = sorted(_EXPORTS)
