@@ -197,7 +197,8 @@ def build_camera(cfg: dict[str, Any]) -> Any:
 _INTERHAND_CACHE: dict[tuple[Any, ...], list[Any]] = {}
 
 
-def _interhand_sequences(cfg: dict[str, Any], split: str) -> list[Any]:
+def _interhand_sequences(cfg: dict[str, Any], split: str, models: Any = None) -> list[Any]:
+    """All InterHand2.6M sequences of ``split`` (every capture × camera, or ``motion.cameras``), cached."""
     from ev2hands.synth import interhand
 
     motion = cfg["motion"]
@@ -206,13 +207,36 @@ def _interhand_sequences(cfg: dict[str, Any], split: str) -> list[Any]:
         raise ValueError(
             "motion=interhand needs interhand_dir=<folder with InterHand2.6M_<split>_MANO_NeuralAnnot.json>"
         )
-    key = (str(root), split, int(cfg["hand_model"]["num_pca_comps"]), float(motion.get("fps", 30.0)))
+    root = Path(str(root)).expanduser()
+    num_pca = int(cfg["hand_model"]["num_pca_comps"])
+    key = (str(root), split, num_pca, str(motion.get("cameras")))
     if key not in _INTERHAND_CACHE:
-        _INTERHAND_CACHE[key] = list(
-            interhand.load_interhand_sequences(
-                root, split, num_pca_comps=key[2], fps=key[3], **dict(motion.get("loader") or {})
-            )
-        )
+        mano_path = root / f"InterHand2.6M_{split}_MANO_NeuralAnnot.json"
+        cam_path = root / f"InterHand2.6M_{split}_camera.json"
+        data_path = root / f"InterHand2.6M_{split}_data.json"
+        for path in (mano_path, cam_path):
+            if not path.is_file():
+                raise ValueError(f"interhand_dir: missing {path}")
+        captures = interhand.load_interhand_mano(mano_path)
+        cameras = interhand.load_interhand_cameras(cam_path)
+        wanted = motion.get("cameras")
+        seqs: list[Any] = []
+        for capture_id in sorted(captures, key=str):
+            for camera_id in sorted(cameras.get(capture_id, {}), key=str):
+                if wanted is not None and str(camera_id) not in {str(c) for c in wanted}:
+                    continue
+                seqs.extend(
+                    interhand.interhand_sequences(
+                        captures,
+                        cameras,
+                        capture_id,
+                        camera_id,
+                        models=models,
+                        num_pca_comps=num_pca,
+                        data_json=data_path if data_path.is_file() else None,
+                    )
+                )
+        _INTERHAND_CACHE[key] = seqs
     seqs = _INTERHAND_CACHE[key]
     if not seqs:
         raise ValueError(f"interhand_dir {root}: no {split} sequences found")
@@ -224,8 +248,10 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
     time_scale = float(cfg.get("time_scale", 1.0))
     num_pca = int(cfg["hand_model"]["num_pca_comps"])
     if cfg.get("motion", {}).get("source", "procedural") == "interhand":
-        seqs = _interhand_sequences(cfg, seq.split)
+        seqs = _interhand_sequences(cfg, seq.split, models)
         motion = seqs[seq.source_index % len(seqs)]
+        if seq.duration_s * 1e6 < motion.duration_us:
+            motion = _truncated(motion, seq.duration_s)
         return motion.with_time_scale(time_scale) if time_scale != motion.time_scale else motion
     from ev2hands.synth.actions import make_action
     from ev2hands.synth.subjects import make_subject
@@ -242,6 +268,15 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
         time_scale=time_scale,
         **params,
     )
+
+
+def _truncated(motion: Any, duration_s: float) -> Any:
+    """The first ``duration_s`` seconds of a motion (a shallow copy with a shorter native duration)."""
+    import copy
+
+    short = copy.copy(motion)
+    short.native_duration_s = min(motion.native_duration_s, duration_s / motion.time_scale)
+    return short
 
 
 def _subject_for(cfg: dict[str, Any], seq: SequenceSpec, rng_key: np.random.SeedSequence) -> Any:

@@ -32,6 +32,7 @@ __all__ = [
     "SamplingConfig",
     "SequenceChunk",
     "SequenceResult",
+    "build_scene",
     "iter_sequence",
     "load_hand_models",
     "simulate_sequence",
@@ -120,9 +121,27 @@ def load_hand_models(num_pca_comps: int, flat_hand_mean: bool = False) -> tuple[
 
 
 def _seed_sequence(seed: int | np.random.SeedSequence) -> np.random.SeedSequence:
+    """A fresh SeedSequence (copies a given one, so spawning never depends on earlier spawns)."""
     if isinstance(seed, np.random.SeedSequence):
-        return seed
+        return np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key, pool_size=seed.pool_size)
     return np.random.SeedSequence(int(seed))
+
+
+def build_scene(
+    motion: Any,
+    subject: Any,
+    scene_cfg: SceneConfig | dict[str, Any] | None,
+    camera: PinholeCamera,
+    seed: int | np.random.SeedSequence,
+    models: tuple[Any, Any] | None = None,
+) -> tuple[Scene, int]:
+    """The scene of a sequence and its simulator seed, exactly as :func:`iter_sequence` derives them."""
+    scene_cfg = SceneConfig.from_dict(scene_cfg) if not isinstance(scene_cfg, SceneConfig) else scene_cfg
+    if models is None:
+        models = load_hand_models(int(motion.num_pca_comps), False)
+    scene_ss, esim_ss = _seed_sequence(seed).spawn(2)
+    scene = Scene(motion, models, camera, scene_cfg, np.random.default_rng(scene_ss), subject.skin_albedo)
+    return scene, int(esim_ss.generate_state(1)[0])
 
 
 def _gt_fields(models: Any, motion: Any, t_us: np.ndarray) -> dict[str, np.ndarray]:
@@ -205,8 +224,7 @@ def iter_sequence(
     if duration <= 0:
         raise ValueError(f"motion {motion!r}: duration must be > 0 µs")
 
-    scene_ss, esim_ss = _seed_sequence(seed).spawn(2)
-    scene = Scene(motion, models, camera, scene_cfg, np.random.default_rng(scene_ss), subject.skin_albedo)
+    scene, esim_seed = build_scene(motion, subject, scene_cfg, camera, seed, models)
     sim = EventSimulator(
         camera.height,
         camera.width,
@@ -216,7 +234,7 @@ def iter_sequence(
         threshold_sigma=esim_cfg.threshold_sigma,
         shot_noise_hz=esim_cfg.shot_noise_hz,
         leak_hz=esim_cfg.leak_hz,
-        seed=int(esim_ss.generate_state(1)[0]),
+        seed=esim_seed,
     )
     stats = stats if stats is not None else {}
     stats.update(

@@ -247,7 +247,7 @@ class Scene:
         jitter = 1.0 + config.albedo_vertex_jitter * rng.standard_normal((2, num_verts, 1))
         self.hand_albedo = np.clip(skin[None, None] * jitter, 0.0, 1.0)
         self.forearm_albedo = np.clip(skin * rng.uniform(0.85, 1.05, size=3), 0.0, 1.0)
-        sides = np.array([-1.0, 1.0])
+        sides = self._outward_signs(motion)
         self.elbow_dirs = np.stack(
             [[s * rng.uniform(0.1, 0.5), rng.uniform(0.3, 0.8), rng.uniform(0.4, 0.9)] for s in sides]
         )
@@ -273,6 +273,16 @@ class Scene:
         except (ImportError, ValueError, AttributeError):
             pass
         return faces.astype(np.int64)
+
+    @staticmethod
+    def _outward_signs(motion: Any) -> np.ndarray:
+        """Per hand ±1: the image side (x sign) its elbow points to, from the hands' mean x positions."""
+        probe = motion.sample(np.linspace(0, motion.duration_us, 5).round().astype(np.int64))
+        x = np.where(probe.present, probe.transl[..., 0], np.nan)
+        mean_x = np.array([np.nanmean(x[:, s]) if np.any(probe.present[:, s]) else np.nan for s in (0, 1)])
+        if np.all(np.isfinite(mean_x)) and mean_x[0] != mean_x[1]:
+            return np.sign(mean_x - mean_x.mean())
+        return np.where(np.isfinite(mean_x) & (mean_x != 0), np.sign(np.nan_to_num(mean_x)), [1.0, -1.0])
 
     def _random_distractor(self, rng: np.random.Generator) -> _Distractor:
         kind = rng.integers(2)
