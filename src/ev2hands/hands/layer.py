@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from ev2hands.hands.joints import MANO21_TO_OPENPOSE
 from ev2hands.hands.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from ev2hands.hands.standin import MANO_PARENTS, NUM_FACES, NUM_JOINTS, NUM_VERTICES
 
@@ -26,8 +27,6 @@ STANDIN = "standin"
 #: Fingertip vertices of genuine MANO (manopth / InterHand2.6M choice), order thumb, index, middle, ring,
 #: pinky.
 MANO_TIP_VERTEX_IDS = {"right": (745, 317, 444, 556, 673), "left": (745, 317, 445, 556, 673)}
-# MANO-16 + 5 tips (16..20 = thumb, index, middle, ring, pinky) -> ours (OpenPose / manopth order).
-_MANO21_TO_OPENPOSE = (0, 13, 14, 15, 16, 1, 2, 3, 17, 4, 5, 6, 18, 10, 11, 12, 19, 7, 8, 9, 20)
 _LEVELS = ((1, 4, 7, 10, 13), (2, 5, 8, 11, 14), (3, 6, 9, 12, 15))
 
 
@@ -163,7 +162,7 @@ class HandModel(nn.Module):
         if tip_vertex_ids is None:
             tip_vertex_ids = MANO_TIP_VERTEX_IDS[side]
         buf("tip_vertex_ids", np.asarray(tip_vertex_ids, dtype=np.int64), torch.int64)
-        buf("_openpose_index", np.asarray(_MANO21_TO_OPENPOSE), torch.int64)
+        buf("_openpose_index", np.asarray(MANO21_TO_OPENPOSE), torch.int64)
         j_template = np.asarray(params["J_regressor"]) @ np.asarray(params["v_template"])
         j_shapedirs = np.einsum(
             "jv,vck->jck", np.asarray(params["J_regressor"]), np.asarray(params["shapedirs"])[:, :, :10]

@@ -561,8 +561,11 @@ def _pca_basis(base: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     thumb = _MANO_CHAIN["thumb"]
     design = [
         vec(
-            sum((curl(n) for n in four), [])
-            + [(thumb[1], 0.5 * ax["thumb_curl"]), (thumb[2], 0.5 * ax["thumb_curl"])]
+            [
+                *(e for n in four for e in curl(n)),
+                (thumb[1], 0.5 * ax["thumb_curl"]),
+                (thumb[2], 0.5 * ax["thumb_curl"]),
+            ]
         ),
         vec(
             [(_MANO_CHAIN[n][0], s * ax["spread"]) for n, s in zip(four, (1.0, 0.2, -0.5, -1.0))]
@@ -577,7 +580,7 @@ def _pca_basis(base: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         ),
         *(vec(curl(n)) for n in four),
         vec([(thumb[1], ax["thumb_curl"]), (thumb[2], ax["thumb_curl"])]),
-        vec(sum((curl(n, (1.0, -0.7, -0.7)) for n in four), [])),
+        vec([e for n in four for e in curl(n, (1.0, -0.7, -0.7))]),
         vec([(thumb[0], ax["thumb_adduct"])]),
     ]
     rng = np.random.default_rng(20240302)
@@ -663,7 +666,7 @@ def standin_params(side: str) -> dict[str, np.ndarray]:
 
 
 def standin_tip_vertex_ids(side: str = "right") -> np.ndarray:
-    """Fingertip vertex ids (5,) of the stand-in, order thumb, index, middle, ring, pinky (same both sides)."""
+    """Fingertip vertex ids (5,) of the stand-in: thumb, index, middle, ring, pinky (same on both sides)."""
     return _standin_full(_check_side(side))["_tip_ids"].copy()
 
 

@@ -1,0 +1,157 @@
+"""Chumpy-free MANO loader on the stand-in written in MANO's chumpy-style format."""
+
+from __future__ import annotations
+
+import importlib.util
+import pickle
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from ev2hands.hands import load_hand_model, mano_io
+from ev2hands.hands.mano_io import (
+    fix_left_shapedirs,
+    load_mano_params,
+    read_mano_pickle,
+    validate_mano_params,
+)
+from ev2hands.hands.standin import standin_params, write_standin_pickle
+
+KEYS = (
+    "v_template",
+    "f",
+    "shapedirs",
+    "posedirs",
+    "J_regressor",
+    "weights",
+    "hands_components",
+    "hands_mean",
+)
+
+
+def test_chumpy_is_not_needed(chumpy_mano_dir: Path) -> None:
+    assert importlib.util.find_spec("chumpy") is None
+    raw = read_mano_pickle(chumpy_mano_dir / "MANO_RIGHT.pkl")
+    assert "chumpy" not in sys.modules
+    assert isinstance(raw["J_regressor"], np.ndarray) and raw["shapedirs"].shape == (778, 3, 10)
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_loaded_values_equal_the_standin(chumpy_mano_dir: Path, side: str) -> None:
+    params = load_mano_params(side, chumpy_mano_dir)
+    ref = standin_params(side)
+    for key in KEYS:
+        np.testing.assert_array_equal(
+            np.asarray(params[key], dtype=np.float64), np.asarray(ref[key], np.float64)
+        )
+    if side == "left":
+        assert bool(params["left_shapedirs_fixed"])  # the bug written into the file was detected and fixed
+
+
+def test_left_raw_file_has_the_bug_and_fixed_file_is_not_flipped(
+    chumpy_mano_dir: Path, tmp_path: Path
+) -> None:
+    raw_left = read_mano_pickle(chumpy_mano_dir / "MANO_LEFT.pkl")["shapedirs"]
+    np.testing.assert_array_equal(raw_left, standin_params("right")["shapedirs"])
+    for side in ("right", "left"):
+        write_standin_pickle(tmp_path, side, left_shapedirs_bug=False)
+    params = load_mano_params("left", tmp_path)
+    assert not bool(params["left_shapedirs_fixed"])
+    np.testing.assert_array_equal(params["shapedirs"], standin_params("left")["shapedirs"])
+    fixed, flipped = fix_left_shapedirs(params["shapedirs"], standin_params("right")["shapedirs"])
+    assert not flipped and fixed is params["shapedirs"]
+
+
+def test_left_without_right_file_warns_and_keeps_stored_values(chumpy_mano_dir: Path, tmp_path: Path) -> None:
+    (tmp_path / "MANO_LEFT.pkl").write_bytes((chumpy_mano_dir / "MANO_LEFT.pkl").read_bytes())
+    with pytest.warns(UserWarning, match="MANO_RIGHT.pkl not found"):
+        params = load_mano_params("left", tmp_path)
+    assert not bool(params["left_shapedirs_fixed"])
+    np.testing.assert_array_equal(params["shapedirs"], standin_params("right")["shapedirs"])
+
+
+def test_cache_is_written_validated_and_reused(chumpy_mano_dir: Path, tmp_path: Path, monkeypatch) -> None:
+    cache = tmp_path / "c"
+    first = load_mano_params("left", chumpy_mano_dir, cache_dir=cache)
+    files = sorted(cache.glob("mano_left_*.npz"))
+    assert len(files) == 1 and not list(cache.glob("*.tmp*"))
+    with np.load(files[0], allow_pickle=False) as npz:
+        assert set(KEYS) <= set(npz.files)
+
+    def boom(path):
+        raise AssertionError("pickle re-read despite cache")
+
+    monkeypatch.setattr(mano_io, "read_mano_pickle", boom)
+    second = load_mano_params("left", chumpy_mano_dir, cache_dir=cache)
+    for key in KEYS:
+        np.testing.assert_array_equal(first[key], second[key])
+    assert bool(second["left_shapedirs_fixed"])
+
+
+def test_layer_from_model_path_and_env_var(chumpy_mano_dir: Path, monkeypatch) -> None:
+    ref = load_hand_model("right", "standin", dtype=torch.float64)
+    from_dir = load_hand_model("right", chumpy_mano_dir, dtype=torch.float64)
+    monkeypatch.setenv("EV2HANDS_MANO_DIR", str(chumpy_mano_dir))
+    from_env = load_hand_model("right", dtype=torch.float64)
+    assert from_dir.name == from_env.name == "mano"
+    pose = torch.randn(2, 6, dtype=torch.float64)
+    torch.testing.assert_close(from_env(hand_pose=pose).skeleton_joints, ref(hand_pose=pose).skeleton_joints)
+    torch.testing.assert_close(from_dir(hand_pose=pose).vertices, ref(hand_pose=pose).vertices)
+
+
+# ---- bad files -------------------------------------------------------------------------------------------
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match=r"MANO_RIGHT\.pkl"):
+        load_mano_params("right", tmp_path)
+    with pytest.raises(FileNotFoundError, match=r"MANO_LEFT\.pkl"):
+        load_hand_model("left", tmp_path)
+
+
+def test_corrupt_pickle(tmp_path: Path) -> None:
+    (tmp_path / "MANO_RIGHT.pkl").write_bytes(b"\x80\x02}q\x00(X\x01\x00\x00")
+    with pytest.raises(ValueError, match=r"MANO_RIGHT.pkl: not a readable MANO pickle"):
+        load_mano_params("right", tmp_path)
+
+
+def test_foreign_globals_are_refused(tmp_path: Path) -> None:
+    class Evil:
+        def __reduce__(self):
+            return (print, ("pwned",))
+
+    (tmp_path / "MANO_RIGHT.pkl").write_bytes(pickle.dumps({"v_template": Evil()}, protocol=2))
+    with pytest.raises(ValueError, match=r"unexpected global (__builtin__|builtins)\.print"):
+        read_mano_pickle(tmp_path / "MANO_RIGHT.pkl")
+
+
+def test_missing_key(tmp_path: Path) -> None:
+    data = standin_params("right")
+    del data["posedirs"]
+    (tmp_path / "MANO_RIGHT.pkl").write_bytes(pickle.dumps(data, protocol=2))
+    with pytest.raises(ValueError, match=r"MANO_RIGHT.pkl: missing MANO key\(s\) \['posedirs'\]"):
+        load_hand_model("right", tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("v_template", np.zeros((777, 3)), r"'v_template' has shape \(777, 3\), expected \(778, 3\)"),
+        (
+            "shapedirs",
+            np.zeros((778, 3, 5)),
+            r"'shapedirs' has shape \(778, 3, 5\), expected \(778, 3, '≥10'\)",
+        ),
+        ("weights", np.full((778, 16), 0.5), r"rows of 'weights' must sum to 1"),
+        ("kintree_table", np.zeros((2, 16), np.int64), r"kintree_table parents"),
+        ("hands_mean", np.full(45, np.nan), r"'hands_mean' contains NaN"),
+    ],
+)
+def test_invalid_contents(key: str, value: np.ndarray, message: str) -> None:
+    data = standin_params("right")
+    data[key] = value
+    with pytest.raises(ValueError, match=message):
+        validate_mano_params(data, "MANO_RIGHT.pkl")
