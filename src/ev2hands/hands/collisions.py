@@ -12,8 +12,8 @@ an edge or a vertex position without sharing the vertex index (e.g. faces of two
 vertex of one lies on the other, or they are coplanar and overlap. With
 `touching_counts_as_collision=False` (default) such pairs are **not** reported, only pairs that cross each
 other (no separating plane at all); with `True` they are reported. Projections closer than
-`1e-10 × |axis| × (local coordinate scale)` count as touching, so exactly touching inputs give the same
-answer whatever the rounding.
+`1e-10 × |axis| × (local coordinate scale)` count as touching, so the flag, not float rounding, decides
+pairs that touch exactly.
 """
 
 from __future__ import annotations
