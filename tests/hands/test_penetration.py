@@ -209,7 +209,9 @@ def _clap(hand_models, height: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor
     """
     batch = height.shape[0]
     zeros = lambda n: torch.zeros(batch, n, dtype=torch.float64)  # noqa: E731
-    wrist_offset = hand_models["left"].shaped_joints()[0, 0] - hand_models["right"].shaped_joints()[0, 0]
+    rest = {side: model(global_orient=zeros(3)[:1], hand_pose=zeros(6)[:1], betas=zeros(10)[:1],
+                        transl=zeros(3)[:1]).joints[0, 0] for side, model in hand_models.items()}
+    wrist_offset = rest["left"] - rest["right"]
     transl = wrist_offset * torch.tensor([1.0, 0.0, 1.0], dtype=torch.float64) + zeros(3)
     transl = transl + height[:, None] * torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64)
     left_orient = torch.tensor([[0.0, 0.0, math.pi]], dtype=torch.float64).expand(batch, -1)
@@ -275,3 +277,17 @@ def test_hands_batch_uses_own_vertices_and_coll_percent(hand_models):
     assert stats.close.tolist() == [True, False, True, True]
     assert stats.pairs_percent[0] > stats.pairs_percent[2] > 0 and stats.pairs_percent[3] == 0
     assert stats.mean_pairs_percent == pytest.approx(stats.pairs_percent[[0, 2, 3]].mean())
+
+
+def test_float32_and_numpy_inputs(sphere):
+    vertices, faces = _two_spheres(sphere, [0.094, 0.2])
+    loss64 = PenetrationLoss()(vertices, faces)
+    loss32 = PenetrationLoss()(vertices.float(), faces)
+    assert loss32.dtype == torch.float32
+    torch.testing.assert_close(loss32.double(), loss64, rtol=1e-3, atol=1e-9)
+    half = len(sphere.vertices)
+    from_numpy = collision_percentage(vertices[:, :half].numpy(), vertices[:, half:].numpy(),
+                                      sphere.faces, sphere.faces)
+    from_torch = collision_percentage(vertices[:, :half], vertices[:, half:], sphere.faces, sphere.faces)
+    np.testing.assert_array_equal(from_numpy.num_pairs, from_torch.num_pairs)
+    assert from_numpy.num_pairs[0] > 0 and from_numpy.num_pairs[1] == 0
