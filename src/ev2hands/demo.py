@@ -1,0 +1,206 @@
+"""``python -m ev2hands.demo``: the main job on the embedded default model.
+
+Renders the two embedded stand-in hands (not MANO) in a few poses, exports their meshes, simulates a short
+two-hand clip through the synthetic event engine and draws RGB | events | labels, then prints where all of
+it went. Later milestones extend this to training and tracking.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["DEMO_POSES", "event_frame", "main", "render_hand_poses", "run_demo", "simulate_clip"]
+
+#: Named finger poses as PCA coefficients of the stand-in model (component 0 curls all fingers, 1 spreads
+#: them, 2 opposes the thumb, 3-6 curl index/middle/ring/pinky; see docs/hand_model.md).
+DEMO_POSES: dict[str, list[float]] = {
+    "flat": [0.0] * 7,
+    "relaxed": [1.5, 0.3, 0.5, 0.0, 0.0, 0.0, 0.0],
+    "fist": [5.5, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+    "spread": [-0.5, 1.6, 0.0, 0.0, 0.0, 0.0, 0.0],
+    "point": [2.5, 0.0, 1.5, -2.5, 0.0, 0.0, 0.0],
+}
+
+SKIN_RGB = np.array([0.80, 0.55, 0.45])
+BACKGROUND_RGB = np.array([0.12, 0.12, 0.14])
+
+
+@dataclass(frozen=True)
+class DemoOutputs:
+    """Paths written by :func:`run_demo`."""
+
+    poses_png: Path
+    meshes: list[Path]
+    clip_png: Path
+    num_events: int
+    num_left: int
+    num_right: int
+
+
+def _shade_mesh(vertices: np.ndarray, faces: np.ndarray, camera: object) -> tuple[np.ndarray, np.ndarray]:
+    """Headlight Lambert render of one mesh: ``(H,W,3)`` float RGB in [0,1] and its ``(H,W)`` mask."""
+    from ev2hands.synth.raster import interpolate, rasterize
+    from ev2hands.synth.shading import vertex_normals
+
+    fragments = rasterize(vertices, faces, camera)  # type: ignore[arg-type]
+    normals = interpolate(fragments, faces, vertex_normals(vertices, faces))
+    points = interpolate(fragments, faces, vertices)
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True) + 1e-12
+    view = -points / (np.linalg.norm(points, axis=-1, keepdims=True) + 1e-12)
+    lambert = np.abs(np.sum(normals * view, axis=-1))
+    mask = fragments.face_id >= 0
+    shade = 0.25 + 0.75 * lambert
+    image = np.where(mask[..., None], shade[..., None] * SKIN_RGB, BACKGROUND_RGB)
+    return np.clip(image, 0.0, 1.0), mask
+
+
+def render_hand_poses(
+    out_dir: Path, poses: dict[str, Sequence[float]] | None = None, tile: tuple[int, int] = (240, 200)
+) -> tuple[Path, list[Path]]:
+    """Render left and right stand-in hands in each pose (palm towards the camera) into one PNG grid.
+
+    Also exports every posed mesh as ``.ply``. Returns the PNG path and the mesh paths.
+    """
+    import torch
+    import trimesh
+    from PIL import Image, ImageDraw
+
+    from ev2hands.hands.layer import load_hand_model
+    from ev2hands.synth.camera import PinholeCamera
+
+    poses = poses or DEMO_POSES
+    width, height = tile
+    camera = PinholeCamera.from_vfov(width, height, 40.0)
+    mesh_dir = out_dir / "meshes"
+    mesh_dir.mkdir(parents=True, exist_ok=True)
+    rows, mesh_paths = [], []
+    for side in ("left", "right"):
+        num_comps = max(len(c) for c in poses.values())
+        model = load_hand_model(side, num_pca_comps=num_comps)
+        faces = model.faces.numpy()
+        coeffs = torch.tensor([list(c) + [0.0] * (num_comps - len(c)) for c in poses.values()])
+        # Rotate the palm (−y in the rest pose) towards the camera (−z), fingers up the image.
+        flip = 1.0 if side == "right" else -1.0
+        orient = torch.tensor([[np.pi / 2, 0.0, 0.0]]).expand(len(poses), 3)
+        out = model(global_orient=orient, hand_pose=coeffs)
+        tiles = []
+        for name, verts in zip(poses, out.vertices.detach().double().numpy()):
+            centred = verts - verts.mean(axis=0)
+            rot_z = np.array([[0.0, flip, 0.0], [-flip, 0.0, 0.0], [0.0, 0.0, 1.0]])
+            placed = centred @ rot_z.T + np.array([0.0, 0.0, 0.42])
+            image, _ = _shade_mesh(placed, faces, camera)
+            tiles.append((image * 255).astype(np.uint8))
+            path = mesh_dir / f"{side}_{name}.ply"
+            trimesh.Trimesh(verts, faces, process=False).export(path)
+            mesh_paths.append(path)
+        rows.append(np.concatenate(tiles, axis=1))
+    grid = Image.fromarray(np.concatenate(rows, axis=0))
+    draw = ImageDraw.Draw(grid)
+    for r, side in enumerate(("left", "right")):
+        for c, name in enumerate(poses):
+            draw.text((c * width + 6, r * height + 4), f"{side} {name}", fill=(230, 230, 230))
+    png = out_dir / "hands_poses.png"
+    grid.save(png)
+    return png, mesh_paths
+
+
+def event_frame(x: np.ndarray, y: np.ndarray, p: np.ndarray, width: int, height: int) -> np.ndarray:
+    """``(H,W,3)`` uint8 picture of events: ON red, OFF blue, white background, saturating at 3 events."""
+    on = np.bincount(y[p > 0].astype(np.int64) * width + x[p > 0], minlength=width * height)
+    off = np.bincount(y[p < 0].astype(np.int64) * width + x[p < 0], minlength=width * height)
+    on = np.minimum(on.reshape(height, width) / 3.0, 1.0)
+    off = np.minimum(off.reshape(height, width) / 3.0, 1.0)
+    image = np.ones((height, width, 3))
+    image[..., 1] -= np.maximum(on, off)
+    image[..., 0] -= off
+    image[..., 2] -= on
+    return (np.clip(image, 0.0, 1.0) * 255).astype(np.uint8)
+
+
+LABEL_COLOURS = np.array([[40, 40, 40], [60, 200, 90], [70, 110, 235], [255, 255, 255]], dtype=np.uint8)
+
+
+def simulate_clip(
+    out_dir: Path, action: str = "clap", duration_s: float = 0.25, seed: int = 0, window_us: int = 10_000
+) -> tuple[Path, np.ndarray]:
+    """Simulate a short clip of ``action`` and save RGB | events | per-event labels at three instants."""
+    from PIL import Image
+
+    from ev2hands.synth.actions import make_action
+    from ev2hands.synth.camera import PinholeCamera
+    from ev2hands.synth.pipeline import build_scene, load_hand_models, simulate_sequence
+    from ev2hands.synth.subjects import make_subjects
+
+    camera = PinholeCamera.davis346()
+    subject = make_subjects("test", 1, seed=seed)[0]
+    models = load_hand_models(6)
+    motion = make_action(action, duration_s, subject, seed=seed, models=models)
+    result = simulate_sequence(motion, subject, None, camera, None, seed)
+    events = result.events
+    scene, _ = build_scene(motion, subject, None, camera, seed, models=models)
+    rows = []
+    for frac in (0.3, 0.6, 0.9):
+        t_end = int(frac * motion.duration_us)
+        sel = (events["t"] >= t_end - window_us) & (events["t"] < t_end)
+        chunk = events[sel]
+        render = scene.render(scene.geometry(np.array([t_end], dtype=np.int64)))
+        rgb = (np.clip(render.rgb, 0.0, 1.0) ** (1 / 2.2) * 255).astype(np.uint8)
+        if rgb.ndim == 2:  # pragma: no cover - defensive: grayscale render
+            rgb = np.repeat(rgb[..., None], 3, axis=-1)
+        frame = event_frame(chunk["x"], chunk["y"], chunk["p"], camera.width, camera.height)
+        labels = np.full((camera.height, camera.width, 3), 255, dtype=np.uint8)
+        labels[chunk["y"], chunk["x"]] = LABEL_COLOURS[np.minimum(chunk["label"], 3)]
+        rows.append(np.concatenate([rgb, frame, labels], axis=1))
+    png = out_dir / f"events_{action}.png"
+    Image.fromarray(np.concatenate(rows, axis=0)).save(png)
+    return png, events
+
+
+def run_demo(out_dir: Path, action: str = "clap", duration_s: float = 0.25, seed: int = 0) -> DemoOutputs:
+    """Run every demo step into ``out_dir`` and return what was written."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    poses_png, meshes = render_hand_poses(out_dir)
+    clip_png, events = simulate_clip(out_dir, action=action, duration_s=duration_s, seed=seed)
+    labels = events["label"]
+    return DemoOutputs(
+        poses_png=poses_png,
+        meshes=meshes,
+        clip_png=clip_png,
+        num_events=len(events),
+        num_left=int(np.count_nonzero(labels == 1)),
+        num_right=int(np.count_nonzero(labels == 2)),
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Command-line entry of the demo."""
+    parser = argparse.ArgumentParser(prog="python -m ev2hands.demo", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("demo_output"), help="output folder")
+    parser.add_argument("--action", default="clap", help="action of the simulated clip")
+    parser.add_argument("--duration", type=float, default=0.25, help="clip length in seconds")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    outputs = run_demo(args.out, action=args.action, duration_s=args.duration, seed=args.seed)
+    print("ev2hands demo (embedded stand-in hand model — not MANO)")
+    print(f"  hand poses      : {outputs.poses_png.resolve()}")
+    print(f"  posed meshes    : {len(outputs.meshes)} .ply files in {outputs.meshes[0].parent.resolve()}")
+    print(
+        f"  event clip      : {outputs.clip_png.resolve()}  (RGB | events ON red / OFF blue | labels: "
+        f"left green, right blue)"
+    )
+    print(
+        f"  simulated       : {outputs.num_events:,} events in {args.duration:.2f} s of '{args.action}' "
+        f"({outputs.num_left:,} left-hand, {outputs.num_right:,} right-hand)"
+    )
+    print(f"  done in {time.perf_counter() - start:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
