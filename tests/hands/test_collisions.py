@@ -308,3 +308,16 @@ def test_two_hands_agree_with_fcl_on_random_rigid_placements(hand_meshes):
         assert ours == _fcl_pairs(placed[0], placed[1])
         total += len(ours)
     assert total > 50
+
+
+def test_grid_handles_mixed_triangle_sizes_far_from_origin():
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.05)
+    big = np.array([[-1.0, -1.0, 0.01], [1.0, -1.0, 0.0], [0.0, 1.5, -0.01]])  # cuts the sphere
+    far = np.array([1000.0, -500.0, 250.0])
+    vertices = [np.asarray(sphere.vertices) + far, big + far]
+    fused, faces = fuse_meshes([torch.as_tensor(v)[None] for v in vertices],
+                               [sphere.faces, np.array([[0, 1, 2]])])
+    pairs = find_collisions(fused, faces)[0]
+    assert pairs.shape[0] > 20 and bool((pairs[:, 1] == len(sphere.faces)).all())
+    assert torch.equal(pairs, find_collisions_bruteforce(fused, faces)[0])
+    assert torch.equal(pairs, find_collisions(fused, faces, broad_phase="sweep")[0])
