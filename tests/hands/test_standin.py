@@ -138,7 +138,9 @@ def test_pca_components_curl_and_spread() -> None:
     spread = (_tips(out)[1, 1] - _tips(out)[1, 4]).norm()
     assert spread > (_tips(rest)[0, 1] - _tips(rest)[0, 4]).norm() + 0.02
     curled = out.vertices[0].numpy()
-    assert edge_triangle_crossings(curled, closed_faces("right")) < 200  # a fist-ish curl stays sane
+    assert (
+        edge_triangle_crossings(curled, closed_faces("right")) == 0
+    )  # a strong curl stays free of self-intersections
 
 
 def test_shape_components_change_size_and_proportions() -> None:
