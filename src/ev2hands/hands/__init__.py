@@ -10,6 +10,13 @@ _EXPORTS = {
     "HandModel": "layer",
     "HandOutput": "layer",
     "find_collisions": "collisions",
+    "find_collisions_bruteforce": "collisions",
+    "fuse_hands": "collisions",
+    "fuse_meshes": "collisions",
+    "CollisionStats": "penetration",
+    "standin_params": "standin",
+    "closed_faces": "standin",
+    "write_standin_pickle": "standin",
     "collision_percentage": "penetration",
     "PenetrationLoss": "penetration",
 }
