@@ -319,3 +319,33 @@ def test_noise_augmentation_adds_no_class_points(tiny_dataset: Path) -> None:
         "point_labels"
     ].numpy()
     assert np.mean(labels == 3) > np.mean(clean == 3) + 0.2
+
+
+@pytest.mark.slow
+def test_generator_tiny_output_loads(tmp_path: Path) -> None:
+    """End to end with the real shard writer (about 2 minutes on 2 cores)."""
+    import subprocess
+    import sys
+
+    root = tmp_path / "tiny"
+    subprocess.run([sys.executable, "-m", "ev2hands.generate", "size=tiny", f"output_dir={root}"], check=True,
+                   capture_output=True, timeout=1200)  # fmt: skip
+    manifest = json.loads((root / "manifest.json").read_text())
+    K = np.asarray(manifest["camera"]["K"])
+    for split in ("train", "val", "test"):
+        ds = SyntheticEventsDataset(root, split)
+        shard = manifest["splits"][split][0]
+        gt = _gt(root, shard)
+        for i in np.linspace(0, len(ds) - 1, 5).astype(int):
+            item = ds[int(i)]
+            if item["shard"] != shard:
+                continue
+            rows = np.flatnonzero(gt["sequence"] == item["sequence"])
+            row = rows[max(np.searchsorted(gt["t"][rows], item["t_end_us"], side="right") - 1, 0)]
+            present = gt["present"][row]
+            np.testing.assert_array_equal(item["present"].numpy(), present)
+            np.testing.assert_allclose(item["joints"].numpy()[present], gt["joints"][row][present])
+            uvw = item["joints"].double().numpy() @ K.T
+            projected = uvw[..., :2] / np.where(present[:, None, None], uvw[..., 2:], 1.0)
+            np.testing.assert_allclose(item["joints_2d"].numpy()[present], projected[present], atol=1e-2)
+            assert set(np.unique(item["point_labels"].numpy())) <= {0, 1, 2, 3}

@@ -26,6 +26,8 @@ MANIFEST_NAME = "manifest.json"
 FORMAT_NAME = "ev2hands-synthetic"
 FORMAT_VERSION = 1
 EVENT_FIELDS = ("x", "y", "t", "p", "label")
+#: HDF5 chunk cache per open dataset (h5py's default is 1 MiB).
+CHUNK_CACHE_BYTES = 2 << 20
 GT_FIELDS = ("t", "joints", "present", "global_orient", "hand_pose", "betas", "transl", "action", "sequence")
 
 #: A training-time augmentation of a window's raw events: an ``ev2hands.events.augment.EventAugmentation``
@@ -162,7 +164,7 @@ class SyntheticEventsDataset(Dataset):
         self.index = WindowIndex.concatenate(parts)
         if not len(self.index):
             raise ValueError(f"{manifest_path}: split {split!r} has no non-empty windows in {files}")
-        self._files: dict[int, h5py.File] = {}
+        self._files: dict[int, dict[str, h5py.Dataset]] = {}
         self._pid = os.getpid()
 
     @property
@@ -275,15 +277,19 @@ class SyntheticEventsDataset(Dataset):
         state["_files"] = {}
         return state
 
-    def _file(self, number: int) -> h5py.File:
+    def _file(self, number: int) -> dict[str, h5py.Dataset]:
+        """Open datasets of shard ``number`` in this process (kept open: HDF5's chunk cache is per open
+        dataset, so re-opening per item would decompress a chunk on every read)."""
         if self._pid != os.getpid():
             self._files = {}
             self._pid = os.getpid()
-        handle = self._files.get(number)
-        if handle is None:
-            handle = h5py.File(self.root / self.shards[number].file, "r")
-            self._files[number] = handle
-        return handle
+        handles = self._files.get(number)
+        if handles is None:
+            f = h5py.File(self.root / self.shards[number].file, "r", rdcc_nbytes=CHUNK_CACHE_BYTES)
+            handles = {f"events/{k}": f[f"events/{k}"] for k in EVENT_FIELDS}
+            handles.update({f"gt/{k}": f[f"gt/{k}"] for k in GT_FIELDS})
+            self._files[number] = handles
+        return handles
 
     def _recut_start(self, t: Any, seq_start: int, start: int, end: int, t_from: int) -> int:
         """Start index of ``[t_from, t_end)`` (re-cut window), looking back at most ``end - start`` events."""
@@ -303,8 +309,7 @@ class SyntheticEventsDataset(Dataset):
         seq = int(self.index.sequence[i])
         s, e, g = int(self.index.start[i]), int(self.index.end[i]), int(self.index.target[i])
         shard = self.shards[number]
-        f = self._file(number)
-        ev = f["events"]
+        h = self._file(number)
         t_end = int(self.index.t_end_us[i])
         seed = item_seed(self.seed, i, epoch if self.train else None)
         rng = np.random.default_rng(seed)
@@ -313,10 +318,10 @@ class SyntheticEventsDataset(Dataset):
         if self.window == "time" and self.representation != "lnes":
             t_from = t_end - jittered_window_us(augment, self.window_us, rng)
             if t_from != t_end - self.window_us:
-                s = self._recut_start(ev["t"], int(shard.event_offset[seq]), s, e, t_from)
+                s = self._recut_start(h["events/t"], int(shard.event_offset[seq]), s, e, t_from)
         stream = EventStream(
-            x=ev["x"][s:e], y=ev["y"][s:e], t=ev["t"][s:e], p=ev["p"][s:e],
-            width=shard.width, height=shard.height, label=ev["label"][s:e],
+            x=h["events/x"][s:e], y=h["events/y"][s:e], t=h["events/t"][s:e], p=h["events/p"][s:e],
+            width=shard.width, height=shard.height, label=h["events/label"][s:e],
         )  # fmt: skip
         if augment is not None:
             t_window = None if t_from is None else (min(t_from, int(stream.t[0])), t_end)
@@ -327,10 +332,10 @@ class SyntheticEventsDataset(Dataset):
             seed=seed, labels=stream.label, lnes_window_us=self.lnes_window_us,
             t_end_us=t_end,
         )  # fmt: skip
-        gt = f["gt"]
-        present = np.asarray(gt["present"][g], dtype=bool)
+        present = np.asarray(h["gt/present"][g], dtype=bool)
         hands = zero_missing_hands(
-            {key: gt[key][g] for key in ("global_orient", "hand_pose", "betas", "transl", "joints")}, present
+            {key: h[f"gt/{key}"][g] for key in ("global_orient", "hand_pose", "betas", "transl", "joints")},
+            present,
         )
         action_id = int(shard.sequence_action[seq])
         item: dict[str, Any] = {
