@@ -164,3 +164,20 @@ def test_real_training_augmentation(real_dir: Path) -> None:
     a, b = plain[(1, 10)], flipped[(1, 10)]
     assert torch.equal(b["events"][:, 3], -a["events"][:, 3]) and torch.equal(b["joints"], a["joints"])
     assert not torch.equal(plain[(2, 10)]["events"], a["events"])  # the epoch changes the resampling
+
+
+def test_aedat4_events_are_undistorted_with_the_gt_dist(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    n, t0 = 8000, 1_000_000
+    t = np.sort(rng.integers(t0, t0 + 40_000, n))
+    x, y = rng.integers(0, WIDTH, n), rng.integers(0, HEIGHT, n)
+    _write_aedat4(tmp_path / "subject_2.aedat4", t, x, y, rng.integers(0, 2, n))
+    joints = np.full((5, 2, 21, 3), 0.05)
+    joints[..., 2] = 0.5
+    dist = np.array([-0.3, 0.1, 0.0, 0.0, 0.0])
+    np.savez(tmp_path / "subject_2.npz", t_us=t0 + np.arange(5) * 10_000, joints=joints, K=K_REAL, dist=dist)
+    raw = RealEventsDataset([tmp_path / "subject_2.aedat4"], undistort=False, min_events=256).recording(0)
+    und = RealEventsDataset([tmp_path / "subject_2.aedat4"], undistort=True, min_events=256).recording(0)
+    np.testing.assert_array_equal(raw.stream.x, x)
+    assert len(und.stream) <= n and not np.array_equal(und.stream.x[:100], raw.stream.x[:100])
+    np.testing.assert_array_equal(und.dist, dist)

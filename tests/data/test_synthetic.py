@@ -349,3 +349,12 @@ def test_generator_tiny_output_loads(tmp_path: Path) -> None:
             projected = uvw[..., :2] / np.where(present[:, None, None], uvw[..., 2:], 1.0)
             np.testing.assert_allclose(item["joints_2d"].numpy()[present], projected[present], atol=1e-2)
             assert set(np.unique(item["point_labels"].numpy())) <= {0, 1, 2, 3}
+
+
+def test_spawned_workers_give_the_same_items(tiny_dataset: Path) -> None:
+    ds = SyntheticEventsDataset(tiny_dataset, "val", num_points=64)
+    ds[0]  # open handles in the parent: they must not travel to the spawned worker
+    loader = DataLoader(ds, batch_size=8, num_workers=1, multiprocessing_context="spawn",
+                        collate_fn=collate_event_batch)  # fmt: skip
+    spawned = torch.cat([b["events"] for b in loader])
+    assert torch.equal(spawned, torch.stack([ds[i]["events"] for i in range(len(ds))]))
