@@ -147,3 +147,21 @@ def test_bad_configs(models, subject) -> None:
         simulate_sequence(motion, subject, None, CAM, {"threshold": 0.2}, 0, models=models)
     with pytest.raises(ValueError, match="gt_rate_hz"):
         simulate_sequence(motion, subject, None, CAM, None, 0, models=models, gt_rate_hz=100)
+
+
+class _NoHands(MotionSequence):
+    def _evaluate(self, t):
+        n = len(t)
+        z = np.zeros((n, 2, 3))
+        return z, np.zeros((n, 2, 6)), np.zeros((n, 2, 10)), z, np.zeros((n, 2), bool)
+
+
+def test_moving_distractors_produce_background_events(models, subject) -> None:
+    motion = _NoHands(action="empty", subject_id=0, num_pca_comps=6, native_duration_s=0.05)
+    cfg = {"distractors_max": 2, "distractor_probability": 1.0, "light_drift": False}
+    result = simulate_sequence(motion, subject, cfg, CAM, None, 4, models=models)
+    assert result.events.size > 100 and np.all(result.events["label"] == 0)
+    static = simulate_sequence(
+        motion, subject, {"distractors_max": 0, "light_drift": False}, CAM, None, 4, models=models
+    )
+    assert static.events.size == 0  # a static background alone never fires

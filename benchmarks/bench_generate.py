@@ -1,0 +1,228 @@
+"""Benchmark of the synthetic data engine (scene renderer, ESIM inside the pipeline, end-to-end generation).
+
+    .venv/bin/python benchmarks/bench_generate.py [--frames 200] [--seconds 0.25] [--skip-e2e]
+
+Prints a table: CPU, threads, what was timed, rates, and the ratio to the goals of issue 3
+(renderer: frames/s for two hands + forearms + background at 346×260; end-to-end: simulated seconds per wall
+second with 2 shards in parallel on 2 cores; projected wall time of a paper-size dataset, 3.12e8 events,
+goal ≤ 12 h on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+PAPER_EVENTS = 3.12e8
+GOAL_HOURS = 12.0
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def bench_render(frames: int, distractors: bool) -> dict[str, float]:
+    """Scene.render frames/s (rasterize + fused shading) on a palm wave, geometry precomputed."""
+    import torch
+
+    torch.set_num_threads(1)
+    from ev2hands.synth.actions import make_action
+    from ev2hands.synth.camera import PinholeCamera
+    from ev2hands.synth.pipeline import build_scene, load_hand_models
+    from ev2hands.synth.raster import rasterize
+    from ev2hands.synth.subjects import make_subjects
+
+    models = load_hand_models(6, False)
+    subject = make_subjects("train", 1)[0]
+    motion = make_action("palm_wave", 1.0, subject, seed=0, models=models)
+    cfg = {"distractors_max": 2 if distractors else 0, "distractor_probability": 1.0 if distractors else 0.0}
+    scene, _ = build_scene(motion, subject, cfg, PinholeCamera.davis346(), 0, models)
+    t = np.linspace(0, motion.duration_us, frames).round().astype(np.int64)
+    geo = scene.geometry(t)
+    scene.render(geo, 0)  # numba warm-up
+    start = time.perf_counter()
+    for i in range(frames):
+        scene.render(geo, i)
+    render_s = time.perf_counter() - start
+    faces = scene._merged_topology((True, True))[0]
+    start = time.perf_counter()
+    for i in range(frames):
+        rasterize(scene.frame_vertices(geo, i), faces, scene.camera)
+    raster_s = time.perf_counter() - start
+    start = time.perf_counter()
+    scene.geometry(t)
+    geo_s = time.perf_counter() - start
+    return {
+        "render_fps": frames / render_s,
+        "raster_fps": frames / raster_s,
+        "geometry_fps": frames / geo_s,
+        "faces": float(len(faces)),
+    }
+
+
+def bench_pipeline(seconds: float) -> dict[str, float]:
+    """simulate_sequence on a palm wave: sub-frames, events, time split between sampling, render and ESIM."""
+    import torch
+
+    torch.set_num_threads(1)
+    from ev2hands.synth.actions import make_action
+    from ev2hands.synth.camera import PinholeCamera
+    from ev2hands.synth.pipeline import load_hand_models, simulate_sequence
+    from ev2hands.synth.subjects import make_subjects
+
+    models = load_hand_models(6, False)
+    subject = make_subjects("train", 1)[0]
+    warm = make_action("palm_wave", 0.01, subject, seed=0, models=models)
+    simulate_sequence(warm, subject, None, PinholeCamera.davis346(), None, 0, models=models)
+    motion = make_action("palm_wave", seconds, subject, seed=0, models=models)
+    res = simulate_sequence(motion, subject, None, PinholeCamera.davis346(), None, 0, models=models)
+    s = res.stats
+    return {
+        "events": float(res.events.size),
+        "subframes": float(s["num_subframes"]),
+        "wall_s": s["wall_s"],
+        "sampling_s": s["sampling_s"],
+        "render_s": s["render_s"],
+        "esim_s": s["esim_s"],
+        "esim_events_per_s": res.events.size / s["esim_s"],
+        "esim_frames_per_s": s["num_subframes"] / s["esim_s"],
+        "events_per_s": res.events.size / s["wall_s"],
+        "sim_s_per_wall_s": seconds / s["wall_s"],
+    }
+
+
+def bench_end_to_end(seconds: float) -> dict[str, float]:
+    """2 shards in parallel through the CLI (Hydra multirun, joblib launcher, n_jobs=2)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "ds"
+        overrides = [
+            "size=quick",
+            "size.sequences_per_shard=4",
+            "size.splits.train.num_sequences=8",
+            f"size.splits.train.duration_s={seconds}",
+            "size.splits.val.num_sequences=0",
+            "size.splits.test.num_sequences=0",
+            "progress=false",
+            f"output_dir={out}",
+        ]
+        env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+        start = time.perf_counter()
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "ev2hands.generate",
+                "-m",
+                *overrides,
+                "shard=0,1",
+                "hydra/launcher=joblib",
+                "hydra.launcher.n_jobs=2",
+            ],
+            check=True,
+            capture_output=True,
+            env=env,
+        )
+        wall = time.perf_counter() - start
+        subprocess.run(
+            [sys.executable, "-m", "ev2hands.generate", *overrides, "stage=manifest"],
+            check=True,
+            capture_output=True,
+            env=env,
+        )
+        man = json.loads((out / "manifest.json").read_text())
+    events = man["totals"]["num_events"]
+    simulated = man["totals"]["duration_s"]
+    per_shard_wall = [s["wall_s"] for s in man["shards"]]
+    return {
+        "events": float(events),
+        "simulated_s": simulated,
+        "wall_s": wall,
+        "events_per_s": events / wall,
+        "sim_s_per_wall_s": simulated / wall,
+        "shard_wall_s": float(np.mean(per_shard_wall)),
+        "paper_hours": PAPER_EVENTS / (events / wall) / 3600.0,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--frames", type=int, default=200)
+    parser.add_argument("--seconds", type=float, default=0.25, help="simulated seconds per sequence")
+    parser.add_argument("--skip-e2e", action="store_true")
+    args = parser.parse_args()
+    print(
+        f"CPU: {_cpu()}, cores: {os.cpu_count()}, 1 torch thread per process, "
+        f"python {platform.python_version()}"
+    )
+    rows = []
+    for distractors in (False, True):
+        r = bench_render(args.frames, distractors)
+        what = "scene.render 346x260, 2 hands + 2 forearms + background" + (
+            " + 2 distractors" if distractors else ""
+        )
+        rows.append(
+            (
+                what,
+                f"{r['render_fps']:.0f} frames/s",
+                f"rasterize alone {r['raster_fps']:.0f} frames/s, "
+                f"geometry {r['geometry_fps']:.0f} frames/s, {int(r['faces'])} faces",
+            )
+        )
+    p = bench_pipeline(args.seconds)
+    rows.append(
+        (
+            "pipeline: ESIM inside simulate_sequence (1 core)",
+            f"{p['esim_events_per_s'] / 1e6:.2f} M events/s",
+            f"{p['esim_frames_per_s']:.0f} frames/s; ratio to the 4 M ev/s plain-numba reference "
+            f"{p['esim_events_per_s'] / 4e6:.2f}",
+        )
+    )
+    rows.append(
+        (
+            "pipeline: palm_wave end to end (1 core)",
+            f"{p['sim_s_per_wall_s']:.3f} sim s / wall s",
+            f"{p['events']:.0f} events, {p['subframes']:.0f} sub-frames, {p['events_per_s']:.0f} events/s; "
+            f"time split sampling {p['sampling_s']:.1f} s / render {p['render_s']:.1f} s / "
+            f"esim {p['esim_s']:.1f} s of {p['wall_s']:.1f} s",
+        )
+    )
+    if not args.skip_e2e:
+        e = bench_end_to_end(args.seconds)
+        rows.append(
+            (
+                "CLI: 2 shards in parallel (joblib, 2 cores), 8 sequences of 8 actions",
+                f"{e['sim_s_per_wall_s']:.3f} sim s / wall s",
+                f"{e['events']:.0f} events in {e['wall_s']:.1f} s wall = {e['events_per_s']:.0f} events/s",
+            )
+        )
+        rows.append(
+            (
+                "projected paper size (3.12e8 events) on 2 cores",
+                f"{e['paper_hours']:.1f} h",
+                f"goal <= {GOAL_HOURS:.0f} h: ratio {e['paper_hours'] / GOAL_HOURS:.2f} of the budget",
+            )
+        )
+    width = max(len(r[0]) for r in rows)
+    print(f"{'what'.ljust(width)} | {'rate':<22} | notes")
+    print("-" * (width + 60))
+    for what, rate, notes in rows:
+        print(f"{what.ljust(width)} | {rate:<22} | {notes}")
+
+
+if __name__ == "__main__":
+    main()

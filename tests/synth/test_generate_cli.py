@@ -1,0 +1,287 @@
+"""`python -m ev2hands.generate`: layout, manifest, resume, foreign/corrupt shards, sharded runs, CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from ev2hands.generate.cli import run
+from ev2hands.generate.dataset import generate_dataset
+from ev2hands.paths import CONF_DIR
+from ev2hands.synth.manifest import DatasetStateError, file_sha256, tmp_shard_path
+
+REPO = Path(__file__).resolve().parents[2]
+# A very small dataset: 4 one-sequence shards (2 train, 1 val, 1 test), 20 ms each.
+MICRO = [
+    "size=tiny",
+    "size.sequences_per_shard=1",
+    "size.splits.train.num_sequences=2",
+    "size.splits.train.duration_s=0.02",
+    "size.splits.val.num_sequences=1",
+    "size.splits.val.duration_s=0.02",
+    "size.splits.test.num_sequences=1",
+    "size.splits.test.duration_s=0.02",
+    "scene.distractors_max=0",
+    "progress=false",
+]
+
+
+def _cfg(out: Path, *overrides: str) -> dict:
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("generate", overrides=[*MICRO, f"output_dir={out}", *overrides])
+    container = OmegaConf.to_container(cfg, resolve=True)
+    assert isinstance(container, dict)
+    return container
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("micro")
+    summary = generate_dataset(_cfg(out))
+    return out, summary
+
+
+def _events(path: Path) -> dict[str, np.ndarray]:
+    with h5py.File(path) as f:
+        return {k: f[f"events/{k}"][:] for k in ("x", "y", "t", "p", "label")}
+
+
+def test_manifest_and_shard_layout_as_documented(dataset) -> None:
+    out, summary = dataset
+    assert summary["generated"] == ["train-00000.h5", "train-00001.h5", "val-00000.h5", "test-00000.h5"]
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["format"] == "ev2hands-synthetic" and man["format_version"] == 1 and man["size"] == "tiny"
+    assert man["seed"] == 0 and len(man["actions"]) == 8
+    assert man["camera"]["width"] == 346 and man["camera"]["height"] == 260
+    f = 130 / np.tan(np.radians(15.0))
+    np.testing.assert_allclose(man["camera"]["K"], [[f, 0, 173], [0, f, 130], [0, 0, 1]], atol=1e-9)
+    assert man["hand_model"]["num_pca_comps"] == 6 and man["hand_model"]["flat_hand_mean"] is False
+    assert man["splits"] == {
+        "train": ["train-00000.h5", "train-00001.h5"],
+        "val": ["val-00000.h5"],
+        "test": ["test-00000.h5"],
+    }
+    assert set(man["versions"]) >= {"numpy", "numba", "torch", "h5py", "ev2hands"}
+    assert man["config"]["seed"] == 0 and "output_dir" not in man["config"]
+    total = 0
+    subjects = {}
+    for entry in man["shards"]:
+        path = out / entry["file"]
+        assert entry["sha256"] == file_sha256(path)
+        with h5py.File(path) as f:
+            n = f["events/t"].shape[0]
+            assert n == entry["num_events"] > 0
+            assert f["events/x"].dtype == np.uint16 and f["events/y"].dtype == np.uint16
+            assert f["events/t"].dtype == np.int64 and f["events/p"].dtype == np.int8
+            assert f["events/label"].dtype == np.uint8
+            assert set(np.unique(f["events/p"][:])) <= {-1, 1}
+            assert set(np.unique(f["events/label"][:])) <= {0, 1, 2}
+            assert np.all(np.diff(f["events/t"][:]) >= 0)
+            assert f["events/x"][:].max() < 346 and f["events/y"][:].max() < 260
+            gt_t = f["gt/t"][:]
+            assert gt_t.dtype == np.int64 and np.all(np.diff(gt_t) == 1000)  # 1 kHz
+            T = gt_t.size
+            assert T == entry["num_gt"] == 21
+            assert f["gt/joints"].shape == (T, 2, 21, 3) and f["gt/present"].shape == (T, 2)
+            assert f["gt/global_orient"].shape == (T, 2, 3) and f["gt/hand_pose"].shape == (T, 2, 6)
+            assert f["gt/betas"].shape == (T, 2, 10) and f["gt/transl"].shape == (T, 2, 3)
+            assert f["gt/action"].dtype == np.int16 and f["gt/sequence"].dtype == np.int32
+            assert f["sequences/event_offset"][:].tolist() == [0, n]
+            assert f["sequences/gt_offset"][:].tolist() == [0, T]
+            assert f["camera/K"].shape == (3, 3) and f["camera/K"].attrs["width"] == 346
+            assert (
+                f.attrs["split"] == entry["split"] and f.attrs["seed"] == 0 and f.attrs["format_version"] == 1
+            )
+            assert "size:" in f.attrs["config"]
+            subjects.setdefault(entry["split"], set()).update(f["sequences/subject"][:].tolist())
+        total += n
+    assert man["totals"]["num_events"] == total
+    assert not (subjects["train"] & subjects["val"]) and not (subjects["train"] & subjects["test"])
+    assert not (subjects["val"] & subjects["test"])
+
+
+def test_rerun_skips_finished_shards_and_redoes_killed_one(dataset) -> None:
+    out, _ = dataset
+    before = {p.name: (p.stat().st_mtime_ns, _events(p)) for p in out.glob("*.h5")}
+    summary = generate_dataset(_cfg(out))
+    assert summary["generated"] == [] and len(summary["skipped"]) == 4
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.h5")} == {k: v[0] for k, v in before.items()}
+    # simulate a job killed while writing val-00000: its final file never appeared, a tmp file is left behind
+    victim = out / "val-00000.h5"
+    victim.unlink()
+    (out / ".val-00000.h5.json").unlink()
+    tmp_shard_path(victim).write_bytes(b"half a shard")
+    summary = generate_dataset(_cfg(out))
+    assert summary["generated"] == ["val-00000.h5"]
+    assert not tmp_shard_path(victim).exists()
+    regenerated = _events(victim)
+    for key, arr in before["val-00000.h5"][1].items():
+        assert regenerated[key].tobytes() == arr.tobytes(), key  # deterministic: byte-identical events
+
+
+def test_foreign_and_corrupt_shards_are_errors(dataset, tmp_path) -> None:
+    out, _ = dataset
+    foreign = out / "mine.h5"
+    foreign.write_bytes(b"x")
+    try:
+        with pytest.raises(DatasetStateError, match="not in this dataset plan"):
+            generate_dataset(_cfg(out))
+    finally:
+        foreign.unlink()
+    # a planned shard without a record (e.g. copied in by hand) is foreign too
+    other = tmp_path / "o"
+    other.mkdir()
+    (other / "train-00000.h5").write_bytes(b"x")
+    with pytest.raises(DatasetStateError, match="no shard record"):
+        generate_dataset(_cfg(other, "stage=shards", "shard=0"))
+    # overwrite=true deletes it and regenerates
+    summary = generate_dataset(_cfg(other, "stage=shards", "shard=0", "overwrite=true"))
+    assert summary["generated"] == ["train-00000.h5"]
+    # a corrupted shard fails its checksum
+    size = (other / "train-00000.h5").stat().st_size
+    with open(other / "train-00000.h5", "r+b") as fh:
+        fh.seek(size // 2)
+        chunk = fh.read(8)
+        fh.seek(size // 2)
+        fh.write(bytes(b ^ 0xFF for b in chunk))
+    with pytest.raises(DatasetStateError, match="sha256"):
+        generate_dataset(_cfg(other, "stage=shards", "shard=0"))
+    # a different seed cannot resume into a dataset of another seed
+    with pytest.raises(DatasetStateError, match="different config"):
+        generate_dataset(_cfg(out, "seed=1"))
+
+
+def test_sharded_runs_then_manifest_stage(dataset, tmp_path) -> None:
+    ref, _ = dataset
+    out = tmp_path / "sharded"
+    s = generate_dataset(_cfg(out, "shard=2"))
+    assert s["generated"] == ["val-00000.h5"] and not (out / "manifest.json").exists()
+    with pytest.raises(DatasetStateError, match="not finished"):
+        generate_dataset(_cfg(out, "stage=manifest"))
+    for index in (0, 1, 3):
+        generate_dataset(_cfg(out, f"shard={index}"))
+    summary = generate_dataset(_cfg(out, "stage=manifest"))
+    assert (out / "manifest.json").exists() and summary["dataset_events"] > 0
+    ref_man = json.loads((ref / "manifest.json").read_text())
+    man = json.loads((out / "manifest.json").read_text())
+    assert [e["num_events"] for e in man["shards"]] == [e["num_events"] for e in ref_man["shards"]]
+    for name in ("train-00001.h5", "test-00000.h5"):
+        assert _events(out / name)["t"].tobytes() == _events(ref / name)["t"].tobytes()
+    with pytest.raises(ValueError, match=r"shard must be in 0\.\.3"):
+        generate_dataset(_cfg(out, "shard=4"))
+
+
+def test_plan_covers_every_action_and_both_splits_in_tiny() -> None:
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = OmegaConf.to_container(compose("generate", overrides=["size=tiny", "output_dir=/nonexistent"]))
+    summary = generate_dataset({**cfg, "stage": "plan"})
+    actions = {a for s in summary["shards"] for a in s["actions"]}
+    assert len(actions) == 8
+    assert {s["file"].split("-")[0] for s in summary["shards"]} == {"train", "val", "test"}
+
+
+def test_unknown_action_is_a_clear_error(tmp_path) -> None:
+    with pytest.raises(ValueError, match=r"unknown action.*'jazz_hands'.*palm_wave"):
+        generate_dataset(_cfg(tmp_path, "motion.actions=[palm_wave,jazz_hands]"))
+
+
+def test_interhand_motion_source(tmp_path) -> None:
+    fixtures = REPO / "tests" / "synth" / "fixtures"
+    cfg = _cfg(
+        tmp_path,
+        "motion=interhand",
+        f"interhand_dir={fixtures}",
+        "size.splits.train.num_sequences=0",
+        "size.splits.val.num_sequences=0",
+        "size.splits.test.duration_s=0.03",
+    )
+    summary = generate_dataset(cfg)
+    assert summary["generated"] == ["test-00000.h5"] and summary["num_events"] > 0
+    man = json.loads((tmp_path / "manifest.json").read_text())
+    assert man["actions"] == ["interhand"]
+    with pytest.raises(ValueError, match="missing"):
+        generate_dataset(_cfg(tmp_path / "x", "motion=interhand", f"interhand_dir={tmp_path}"))
+
+
+def test_preview_writes_the_panels(dataset, tmp_path) -> None:
+    from PIL import Image
+
+    from ev2hands.generate.preview import main
+
+    out, _ = dataset
+    png = main([str(out / "train-00000.h5"), "--out", str(tmp_path / "p.png"), "--time", "0.015"])
+    with Image.open(png) as im:
+        assert im.size == (4 * 346, 260)
+        arr = np.asarray(im)
+    label_panel = arr[:, 3 * 346 :]
+    assert (label_panel.sum(-1) > 0).sum() > 500  # hands are visible in the label map
+    gif = main([str(out / "test-00000.h5"), "--out", str(tmp_path / "p.gif"), "--frames", "3"])
+    with Image.open(gif) as im:
+        assert im.n_frames == 3
+
+
+def test_cli_subprocess_end_to_end(tmp_path) -> None:
+    out = tmp_path / "cli"
+    args = [a for a in MICRO if not a.startswith("size.splits.train.num")] + [
+        "size.splits.train.num_sequences=1"
+    ]
+    proc = subprocess.run(
+        [sys.executable, "-m", "ev2hands.generate", *args, f"output_dir={out}", "seed=3"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "events" in proc.stdout and "simulated" in proc.stdout and "manifest" in proc.stdout
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["seed"] == 3 and man["totals"]["num_shards"] == 3
+    assert not list(tmp_path.glob("outputs"))  # Hydra's run dir lives under output_dir/.hydra
+    assert list((out / ".hydra").glob("run-*/.hydra/config.yaml"))
+
+
+def test_cli_help_is_fast() -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "ev2hands.generate", "--help"], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0 and "size: paper, quick, tiny" in proc.stdout
+    assert "torch" not in proc.stderr
+
+
+def test_run_prints_summary(tmp_path, capsys) -> None:
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("generate", overrides=[*MICRO, f"output_dir={tmp_path}", "stage=plan"])
+    summary = run(cfg)
+    assert summary["num_shards"] == 4 and "train-00000.h5" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_tiny_end_to_end_every_action_and_both_hands(tmp_path) -> None:
+    out = tmp_path / "tiny"
+    proc = subprocess.run(
+        [sys.executable, "-m", "ev2hands.generate", "size=tiny", f"output_dir={out}", "seed=0"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    man = json.loads((out / "manifest.json").read_text())
+    seen = set()
+    for entry in man["shards"]:
+        with h5py.File(out / entry["file"]) as f:
+            eo = f["sequences/event_offset"][:]
+            labels = f["events/label"][:]
+            for s, action in enumerate(f["sequences/action"][:]):
+                counts = np.bincount(labels[eo[s] : eo[s + 1]], minlength=3)
+                assert counts[1] > 0 and counts[2] > 0, (entry["file"], s, counts)
+                seen.add(man["actions"][action])
+    assert seen == set(man["actions"]) and len(seen) == 8
+    assert all(man["splits"][k] for k in ("train", "val", "test"))
