@@ -46,7 +46,6 @@ MIN_THRESHOLD = 0.01
 """Lower clamp of per-pixel contrast thresholds (log units)."""
 
 _NO_EVENT = np.iinfo(np.int64).min
-_SOURCE_SIGNAL, _SOURCE_NOISE = 0, 1
 
 
 def draw_thresholds(
@@ -66,142 +65,411 @@ def draw_thresholds(
 
 
 @njit(cache=True)
-def _grow(pix, t, p, lab, capacity):  # type: ignore[no-untyped-def]
-    new_pix = np.empty(capacity, dtype=np.int32)
-    new_t = np.empty(capacity, dtype=np.int64)
+def _grow_scratch(xs, ys, offs, ps, labs, n, capacity):  # type: ignore[no-untyped-def]
+    new_x = np.empty(capacity, dtype=np.uint16)
+    new_y = np.empty(capacity, dtype=np.uint16)
+    new_off = np.empty(capacity, dtype=np.int64)
     new_p = np.empty(capacity, dtype=np.int8)
     new_lab = np.empty(capacity, dtype=np.uint8)
-    n = pix.shape[0]
-    new_pix[:n] = pix
-    new_t[:n] = t
-    new_p[:n] = p
-    new_lab[:n] = lab
-    return new_pix, new_t, new_p, new_lab
-
-
-@njit(cache=True)
-def _sort_segment(pix, t, p, lab, start, stop, t0, dt):  # type: ignore[no-untyped-def]
-    """Stable sort of events[start:stop] by t (they were emitted in pixel order)."""
-    count = stop - start
-    if count < 2:
-        return
-    if dt <= 8 * count + 65536:
-        # counting sort on the µs offset in [1, dt]
-        bins = np.zeros(dt + 2, dtype=np.int64)
-        for i in range(start, stop):
-            bins[t[i] - t0 + 1] += 1
-        for b in range(1, dt + 2):
-            bins[b] += bins[b - 1]
-        order = np.empty(count, dtype=np.int64)
-        for i in range(start, stop):
-            off = t[i] - t0
-            order[bins[off]] = i
-            bins[off] += 1
-    else:
-        order = np.argsort(t[start:stop], kind="mergesort") + start
-    pix_s = pix[order]
-    t_s = t[order]
-    p_s = p[order]
-    lab_s = lab[order]
-    pix[start:stop] = pix_s
-    t[start:stop] = t_s
-    p[start:stop] = p_s
-    lab[start:stop] = lab_s
+    new_x[:n] = xs[:n]
+    new_y[:n] = ys[:n]
+    new_off[:n] = offs[:n]
+    new_p[:n] = ps[:n]
+    new_lab[:n] = labs[:n]
+    return new_x, new_y, new_off, new_p, new_lab
 
 
 @njit(cache=True, error_model="numpy")
+def _pair_signal(
+    l0_frame,
+    l1_frame,
+    width,
+    t0,
+    dt,
+    reference,
+    last_t,
+    c_pos,
+    c_neg,
+    per_pixel,
+    refractory_us,
+    labels_before,
+    labels_after,
+    use_labels,
+    xs,
+    ys,
+    offs,
+    ps,
+    labs,
+    pixel_start,
+    n,
+):  # type: ignore[no-untyped-def]
+    """Signal events of one frame pair, in pixel order, from pixel ``pixel_start`` on, into the scratch
+    arrays at ``n``. Stops before a pixel whose events might not fit: returns ``(n, next_pixel)``.
+    """
+    npix = l1_frame.shape[0]
+    capacity = xs.shape[0]
+    dtf = float(dt)
+    step_pos = c_pos[0]
+    step_neg = c_neg[0]
+    y = pixel_start // width
+    x = pixel_start - y * width - 1
+    for i in range(pixel_start, npix):
+        x += 1
+        if x == width:
+            x = 0
+            y += 1
+        l0 = float(l0_frame[i])
+        l1 = float(l1_frame[i])
+        if l1 == l0:
+            continue
+        d = l1 - l0
+        r = reference[i]
+        if d > 0.0:
+            step = c_pos[i] if per_pixel else step_pos
+            pol = 1
+            c = r + step
+            if c > l1 or c <= l0:
+                continue
+            if n + (l1 - c) / step + 2.0 > capacity:
+                return n, i
+        else:
+            step = -(c_neg[i] if per_pixel else step_neg)
+            pol = -1
+            c = r + step
+            if c < l1 or c >= l0:
+                continue
+            if n + (l1 - c) / step + 2.0 > capacity:
+                return n, i
+        while True:
+            off = np.int64(np.floor((c - l0) * dtf / d + 0.5))
+            if off < 1:
+                off = 1
+            elif off > dt:
+                off = dt
+            te = t0 + off
+            last = last_t[i]
+            if last == _NO_EVENT or te - last >= refractory_us:
+                xs[n] = x
+                ys[n] = y
+                offs[n] = off
+                ps[n] = pol
+                if use_labels:
+                    labs[n] = labels_before[i] if 2 * off <= dt else labels_after[i]
+                n += 1
+                last_t[i] = te
+            r = c
+            c = r + step
+            if (c > l1 or c <= l0) if pol > 0 else (c < l1 or c >= l0):
+                break
+        reference[i] = r
+    return n, npix
+
+
+@njit(cache=True)
+def _simulate_pair(
+    l0_frame,
+    l1_frame,
+    width,
+    t0,
+    dt,
+    reference,
+    last_t,
+    c_pos,
+    c_neg,
+    per_pixel,
+    refractory_us,
+    labels_before,
+    labels_after,
+    use_labels,
+    scratch,
+):  # type: ignore[no-untyped-def]
+    """All signal events of one frame pair into ``scratch`` (grown as needed): ``(count, scratch)``."""
+    xs, ys, offs, ps, labs = scratch
+    npix = l1_frame.shape[0]
+    n = 0
+    pixel = 0
+    while True:
+        n, pixel = _pair_signal(
+            l0_frame,
+            l1_frame,
+            width,
+            t0,
+            dt,
+            reference,
+            last_t,
+            c_pos,
+            c_neg,
+            per_pixel,
+            refractory_us,
+            labels_before,
+            labels_after,
+            use_labels,
+            xs,
+            ys,
+            offs,
+            ps,
+            labs,
+            pixel,
+            n,
+        )
+        if pixel == npix:
+            break
+        l0 = float(l0_frame[pixel])
+        l1 = float(l1_frame[pixel])
+        bound = abs(l1 - l0) / min(c_pos[pixel if per_pixel else 0], c_neg[pixel if per_pixel else 0])
+        xs, ys, offs, ps, labs = _grow_scratch(xs, ys, offs, ps, labs, n, 2 * xs.shape[0] + int(bound) + 4096)
+    return n, (xs, ys, offs, ps, labs)
+
+
+@njit(cache=True)
+def _emit_pair(
+    scratch,
+    count,
+    t0,
+    dt,
+    width,
+    noise_x,
+    noise_y,
+    noise_t,
+    noise_p,
+    noise_lo,
+    noise_hi,
+    labels_before,
+    labels_after,
+    use_labels,
+    bins,
+    order,
+    out_x,
+    out_y,
+    out_t,
+    out_p,
+    out_lab,
+    n_out,
+):  # type: ignore[no-untyped-def]
+    """Sort one pair's signal events by t (stable) and merge its noise events (sorted by t, then pixel).
+
+    Ties: signal before noise at the same (t, pixel). Writes to ``out_*[n_out:]``; returns (n_out, bins,
+    order) with the work buffers possibly grown.
+    """
+    xs, ys, offs, ps, labs = scratch
+    if order.shape[0] < count:
+        order = np.empty(2 * count + 1024, dtype=np.int64)
+    if count > 1 and dt <= 8 * count + 65536:
+        if bins.shape[0] < dt + 2:
+            bins = np.empty(dt + 2 + 1024, dtype=np.int64)
+        for b in range(dt + 2):
+            bins[b] = 0
+        for i in range(count):
+            bins[offs[i] + 1] += 1
+        for b in range(1, dt + 2):
+            bins[b] += bins[b - 1]
+        for i in range(count):
+            off = offs[i]
+            order[bins[off]] = i
+            bins[off] += 1
+    elif count > 1:
+        order[:count] = np.argsort(offs[:count], kind="mergesort")
+    elif count == 1:
+        order[0] = 0
+    n = n_out
+    j = noise_lo
+    for s in range(count):
+        i = order[s]
+        te = t0 + offs[i]
+        pix = np.int64(ys[i]) * width + xs[i]
+        while j < noise_hi and (
+            noise_t[j] < te or (noise_t[j] == te and np.int64(noise_y[j]) * width + noise_x[j] < pix)
+        ):
+            n = _emit_noise(
+                j,
+                t0,
+                dt,
+                width,
+                noise_x,
+                noise_y,
+                noise_t,
+                noise_p,
+                labels_before,
+                labels_after,
+                use_labels,
+                out_x,
+                out_y,
+                out_t,
+                out_p,
+                out_lab,
+                n,
+            )
+            j += 1
+        out_x[n] = xs[i]
+        out_y[n] = ys[i]
+        out_t[n] = te
+        out_p[n] = ps[i]
+        if use_labels:
+            out_lab[n] = labs[i]
+        n += 1
+    while j < noise_hi:
+        n = _emit_noise(
+            j,
+            t0,
+            dt,
+            width,
+            noise_x,
+            noise_y,
+            noise_t,
+            noise_p,
+            labels_before,
+            labels_after,
+            use_labels,
+            out_x,
+            out_y,
+            out_t,
+            out_p,
+            out_lab,
+            n,
+        )
+        j += 1
+    return n, bins, order
+
+
+@njit(cache=True, inline="always")
+def _emit_noise(
+    j,
+    t0,
+    dt,
+    width,
+    noise_x,
+    noise_y,
+    noise_t,
+    noise_p,
+    labels_before,
+    labels_after,
+    use_labels,
+    out_x,
+    out_y,
+    out_t,
+    out_p,
+    out_lab,
+    n,
+):  # type: ignore[no-untyped-def]
+    out_x[n] = noise_x[j]
+    out_y[n] = noise_y[j]
+    out_t[n] = noise_t[j]
+    out_p[n] = noise_p[j]
+    if use_labels:
+        pix = np.int64(noise_y[j]) * width + noise_x[j]
+        out_lab[n] = labels_before[pix] if 2 * (noise_t[j] - t0) <= dt else labels_after[pix]
+    return n + 1
+
+
+@njit(cache=True)
 def _esim_kernel(
     frames,
     t_us,
+    k_start,
     prev,
     t_prev,
     reference,
     last_t,
     c_pos,
     c_neg,
-    per_pixel_thresholds,
+    per_pixel,
     refractory_us,
     labels,
     prev_labels,
     use_labels,
-    capacity,
+    width,
+    noise_x,
+    noise_y,
+    noise_t,
+    noise_p,
+    noise_start,
+    scratch,
+    bins,
+    order,
+    out_x,
+    out_y,
+    out_t,
+    out_p,
+    out_lab,
+    n_out,
 ):  # type: ignore[no-untyped-def]
-    """Simulate K frame pairs; updates ``prev``, ``reference``, ``last_t``, ``prev_labels`` in place.
+    """Simulate frame pairs ``k_start..K-1`` straight into the output fields ``out_*`` (from ``n_out`` on).
 
-    frames (K, N) float, t_us (K,) int64, prev (N,) float64 (frame before frames[0]) at time t_prev.
-    Returns (pix int32, t int64, p int8, label uint8, pair_end (K,) int64), each pair sorted by t.
+    frames (K, N) float, t_us (K,) int64; ``prev`` (N,) is the frame before frames[0], at ``t_prev``.
+    Updates ``reference`` and ``last_t`` in place (not ``prev`` / ``prev_labels``: the caller does that).
+    Stops early when the output is full: returns ``(k, pending, n_out, scratch, bins, order)`` where pair
+    ``k`` has been simulated into ``scratch`` (``pending`` signal events) but not written; ``k == K`` when
+    all pairs were written.
     """
-    num_pairs, npix = frames.shape
-    pix_out = np.empty(capacity, dtype=np.int32)
-    t_out = np.empty(capacity, dtype=np.int64)
-    p_out = np.empty(capacity, dtype=np.int8)
-    lab_out = np.empty(capacity, dtype=np.uint8)
-    pair_end = np.empty(num_pairs, dtype=np.int64)
-    n = 0
-    t0 = t_prev
-    for k in range(num_pairs):
-        t1 = t_us[k]
-        dt = t1 - t0
-        dtf = float(dt)
-        start = n
-        for i in range(npix):
-            if k == 0:
-                l0 = prev[i]
-            else:
-                l0 = float(frames[k - 1, i])
-            l1 = float(frames[k, i])
-            if l1 == l0:
-                continue
-            d = l1 - l0
-            r = reference[i]
-            j = i if per_pixel_thresholds else 0
-            if d > 0.0:
-                step = c_pos[j]
-                pol = 1
-                c = r + step
-                if c > l1 or c <= l0:
-                    continue
-            else:
-                step = -c_neg[j]
-                pol = -1
-                c = r + step
-                if c < l1 or c >= l0:
-                    continue
-            while True:
-                off = np.int64(np.floor((c - l0) * dtf / d + 0.5))
-                if off < 1:
-                    off = 1
-                elif off > dt:
-                    off = dt
-                te = t0 + off
-                last = last_t[i]
-                if last == _NO_EVENT or te - last >= refractory_us:
-                    if n >= pix_out.shape[0]:
-                        pix_out, t_out, p_out, lab_out = _grow(
-                            pix_out[:n], t_out[:n], p_out[:n], lab_out[:n], 2 * pix_out.shape[0] + 1024
-                        )
-                    pix_out[n] = i
-                    t_out[n] = te
-                    p_out[n] = pol
-                    if use_labels:
-                        lab_out[n] = prev_labels[i] if 2 * off <= dt else labels[k, i]
-                    else:
-                        lab_out[n] = 0
-                    n += 1
-                    last_t[i] = te
-                r = c
-                c = r + step
-                if (c > l1 or c <= l0) if pol > 0 else (c < l1 or c >= l0):
-                    break
-            reference[i] = r
-        _sort_segment(pix_out, t_out, p_out, lab_out, start, n, t0, dt)
-        pair_end[k] = n
-        if use_labels:
-            prev_labels[:] = labels[k]
-        t0 = t1
-    for i in range(npix):
-        prev[i] = float(frames[num_pairs - 1, i])
-    return pix_out[:n], t_out[:n], p_out[:n], lab_out[:n], pair_end
+    num_pairs = frames.shape[0]
+    for k in range(k_start, num_pairs):
+        t0 = t_prev if k == 0 else t_us[k - 1]
+        dt = t_us[k] - t0
+        lab_before = prev_labels if (k == 0 or not use_labels) else labels[k - 1]
+        lab_after = labels[k] if use_labels else prev_labels
+        if k == 0:
+            count, scratch = _simulate_pair(
+                prev,
+                frames[0],
+                width,
+                t0,
+                dt,
+                reference,
+                last_t,
+                c_pos,
+                c_neg,
+                per_pixel,
+                refractory_us,
+                lab_before,
+                lab_after,
+                use_labels,
+                scratch,
+            )
+        else:
+            count, scratch = _simulate_pair(
+                frames[k - 1],
+                frames[k],
+                width,
+                t0,
+                dt,
+                reference,
+                last_t,
+                c_pos,
+                c_neg,
+                per_pixel,
+                refractory_us,
+                lab_before,
+                lab_after,
+                use_labels,
+                scratch,
+            )
+        if n_out + count + noise_start[k + 1] - noise_start[k] > out_t.shape[0]:
+            return k, count, n_out, scratch, bins, order
+        n_out, bins, order = _emit_pair(
+            scratch,
+            count,
+            t0,
+            dt,
+            width,
+            noise_x,
+            noise_y,
+            noise_t,
+            noise_p,
+            noise_start[k],
+            noise_start[k + 1],
+            lab_before,
+            lab_after,
+            use_labels,
+            bins,
+            order,
+            out_x,
+            out_y,
+            out_t,
+            out_p,
+            out_lab,
+            n_out,
+        )
+    return num_pairs, 0, n_out, scratch, bins, order
 
 
 def _noise_for_pair(
@@ -295,7 +563,24 @@ class EventSimulator:
         )
         self._per_pixel = self.threshold_sigma > 0.0
         self._noise = self.shot_noise_hz > 0.0 or self.leak_hz > 0.0
-        self._capacity = 4096
+        self._events_per_pair = 4096.0
+        self._scratch = (
+            np.empty(4096, np.uint16),
+            np.empty(4096, np.uint16),
+            np.empty(4096, np.int64),
+            np.empty(4096, np.int8),
+            np.empty(4096, np.uint8),
+        )
+        self._bins = np.empty(0, dtype=np.int64)
+        self._order = np.empty(0, dtype=np.int64)
+        self._no_labels = np.zeros(1, dtype=np.uint8)
+        self._no_label_maps = np.zeros((1, 1), dtype=np.uint8)
+        self._no_noise = (
+            np.zeros(0, np.uint16),
+            np.zeros(0, np.uint16),
+            np.zeros(0, np.int64),
+            np.zeros(0, np.int8),
+        )
         self._prev: np.ndarray | None = None
         self._t_prev = 0
         self._reference = np.zeros(0)
@@ -331,7 +616,8 @@ class EventSimulator:
             raise ValueError(f"'{name}' must be a float array of log intensities, got dtype {arr.dtype}")
         if arr.dtype not in (np.float32, np.float64):
             arr = arr.astype(np.float64)
-        if not np.all(np.isfinite(arr)):
+        # any NaN/inf makes the sum non-finite; only then (or on overflow) look at every value
+        if arr.size and not np.isfinite(np.sum(arr)) and not np.all(np.isfinite(arr)):
             raise ValueError(f"'{name}' contains NaN or inf")
         return np.ascontiguousarray(arr).reshape(arr.shape[0], self.height * self.width)
 
@@ -396,13 +682,7 @@ class EventSimulator:
             )
         times = times.astype(np.int64)
         if len(times) == 0:
-            return _pack(
-                np.zeros(0, np.int64),
-                np.zeros(0, np.int64),
-                np.zeros(0, np.int8),
-                np.zeros(0, np.uint8) if self.with_labels else None,
-                self.width,
-            )
+            return self._empty()
         if times[0] <= self._t_prev or np.any(np.diff(times) <= 0):
             raise ValueError(
                 f"'t_us' must be strictly increasing and after the previous frame "
@@ -411,65 +691,120 @@ class EventSimulator:
         lab = self._check_labels(labels, frames.shape[0])
         if (lab is None) != (self._prev_labels is None):
             raise ValueError("'labels' must be given with every frame if and only if given at reset()")
-        use_labels = lab is not None
-        prev_labels = self._prev_labels if use_labels else np.zeros(1, np.uint8)
-        prev_labels_before = prev_labels.copy() if (use_labels and self._noise) else None
-        t_prev_before = self._t_prev
-        pix, t, p, label, _pair_end = _esim_kernel(
-            frames,
-            times,
-            self._prev,
-            np.int64(self._t_prev),
-            self._reference,
-            self._last_t,
-            self.c_pos,
-            self.c_neg,
-            self._per_pixel,
-            np.int64(self.refractory_us),
-            lab if use_labels else np.zeros((1, 1), np.uint8),
-            prev_labels,
-            use_labels,
-            self._capacity,
-        )
-        self._capacity = max(self._capacity, min(len(t) // max(len(times), 1) * 2 + 1024, 1 << 24))
-        self._t_prev = int(times[-1])
-        if self._noise:
-            pix, t, p, label = self._add_noise(
-                pix, t, p, label, times, t_prev_before, lab, prev_labels_before
-            )
-        return _pack(pix, t, p, label if use_labels else None, self.width)
+        return self._simulate(frames, times, lab)
 
-    def _add_noise(self, pix, t, p, label, times, t_prev, lab, prev_labels):  # type: ignore[no-untyped-def]
+    def _empty(self) -> np.ndarray:
+        return np.zeros(0, dtype=LABELED_EVENT_DTYPE if self.with_labels else EVENT_DTYPE)
+
+    def _draw_noise(self, times: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Shot + leak events of each interval, sorted by (t, pixel): (x, y, t, p, start (K+1,))."""
         npix = self.height * self.width
-        parts_pix, parts_t, parts_p, parts_lab = [pix.astype(np.int64)], [t], [p], [label]
-        t0 = t_prev
-        for k, t1 in enumerate(times.tolist()):
+        parts_pix, parts_t, parts_p = [], [], []
+        t0 = self._t_prev
+        for t1 in times.tolist():
             n_pix, n_t, n_p = _noise_for_pair(self._rng, npix, t0, t1, self.shot_noise_hz, self.leak_hz)
-            if lab is not None:
-                before = prev_labels if k == 0 else lab[k - 1]
-                n_lab = np.where(2 * (n_t - t0) <= t1 - t0, before[n_pix], lab[k][n_pix])
-            else:
-                n_lab = np.zeros(len(n_t), np.uint8)
             parts_pix.append(n_pix)
             parts_t.append(n_t)
             parts_p.append(n_p)
-            parts_lab.append(n_lab.astype(np.uint8))
             t0 = t1
-        source = np.concatenate(
-            [
-                np.full(len(x), _SOURCE_SIGNAL if i == 0 else _SOURCE_NOISE, np.int8)
-                for i, x in enumerate(parts_t)
-            ]
-        )
-        all_pix = np.concatenate(parts_pix)
-        all_t = np.concatenate(parts_t)
-        order = np.lexsort((source, all_pix, all_t))
-        return (
-            all_pix[order],
-            all_t[order],
-            np.concatenate(parts_p)[order],
-            np.concatenate(parts_lab)[order],
-        )
+        pix, t, p = np.concatenate(parts_pix), np.concatenate(parts_t), np.concatenate(parts_p)
+        order = np.lexsort((pix, t))  # stable: same (t, pixel) keeps the draw order
+        pix, t, p = pix[order], t[order], p[order]
+        start = np.zeros(len(times) + 1, dtype=np.int64)
+        start[1:] = np.searchsorted(t, times, side="right")
+        x = (pix % self.width).astype(np.uint16)
+        y = (pix // self.width).astype(np.uint16)
+        return x, y, t, p, start
+
+    def _simulate(self, frames: np.ndarray, times: np.ndarray, lab: np.ndarray | None) -> np.ndarray:
+        num_pairs = len(times)
+        use_labels = lab is not None
+        prev_labels = self._prev_labels if use_labels else self._no_labels
+        labels = lab if use_labels else self._no_label_maps
+        if self._noise:
+            noise_x, noise_y, noise_t, noise_p, noise_start = self._draw_noise(times)
+        else:
+            noise_x, noise_y, noise_t, noise_p = self._no_noise
+            noise_start = np.zeros(num_pairs + 1, dtype=np.int64)
+        dtype = LABELED_EVENT_DTYPE if use_labels else EVENT_DTYPE
+        capacity = int(num_pairs * self._events_per_pair) + len(noise_t) + 1024
+        out = np.empty(capacity, dtype=dtype)
+        n_out, k = 0, 0
+        t_prev = np.int64(self._t_prev)
+        while True:
+            k, pending, n_out, self._scratch, self._bins, self._order = _esim_kernel(
+                frames,
+                times,
+                k,
+                self._prev,
+                t_prev,
+                self._reference,
+                self._last_t,
+                self.c_pos,
+                self.c_neg,
+                self._per_pixel,
+                np.int64(self.refractory_us),
+                labels,
+                prev_labels,
+                use_labels,
+                self.width,
+                noise_x,
+                noise_y,
+                noise_t,
+                noise_p,
+                noise_start,
+                self._scratch,
+                self._bins,
+                self._order,
+                out["x"],
+                out["y"],
+                out["t"],
+                out["p"],
+                out["label"] if use_labels else self._no_labels,
+                n_out,
+            )
+            if k == num_pairs:
+                break
+            # output full: grow it, write the pending pair k, go on with k + 1
+            need = n_out + pending + int(noise_start[k + 1] - noise_start[k])
+            per_pair = need / (k + 1)
+            grown = np.empty(max(2 * capacity, need + int(per_pair * (num_pairs - k)) + 1024), dtype=dtype)
+            grown[:n_out] = out[:n_out]
+            out, capacity = grown, len(grown)
+            t0 = t_prev if k == 0 else times[k - 1]
+            n_out, self._bins, self._order = _emit_pair(
+                self._scratch,
+                pending,
+                np.int64(t0),
+                np.int64(times[k] - t0),
+                self.width,
+                noise_x,
+                noise_y,
+                noise_t,
+                noise_p,
+                noise_start[k],
+                noise_start[k + 1],
+                prev_labels if (k == 0 or not use_labels) else labels[k - 1],
+                labels[k] if use_labels else prev_labels,
+                use_labels,
+                self._bins,
+                self._order,
+                out["x"],
+                out["y"],
+                out["t"],
+                out["p"],
+                out["label"] if use_labels else self._no_labels,
+                n_out,
+            )
+            k += 1
+            if k == num_pairs:
+                break
+        self._prev[:] = frames[-1]
+        if use_labels:
+            self._prev_labels[:] = lab[-1]
+        self._t_prev = int(times[-1])
+        self._events_per_pair = max(self._events_per_pair, 1.25 * n_out / num_pairs)
+        return out[:n_out] if capacity <= 2 * n_out + 4096 else out[:n_out].copy()
 
 
 def _check_video(log_intensity: np.ndarray, t_us: np.ndarray, labels: np.ndarray | None):  # type: ignore[no-untyped-def]
@@ -529,16 +864,9 @@ def simulate_events(
     )
     lab = None if labels is None else np.asarray(labels)
     sim.reset(video[0], int(times[0]), None if lab is None else lab[0])
-    chunks = []
-    chunk = 256
-    for start in range(1, video.shape[0], chunk):
-        stop = min(start + chunk, video.shape[0])
-        chunks.append(
-            sim.step_many(video[start:stop], times[start:stop], None if lab is None else lab[start:stop])
-        )
-    if not chunks:
-        return np.zeros(0, dtype=EVENT_DTYPE if lab is None else LABELED_EVENT_DTYPE)
-    return chunks[0] if len(chunks) == 1 else np.concatenate(chunks)
+    if video.shape[0] == 1:
+        return sim._empty()
+    return sim.step_many(video[1:], times[1:], None if lab is None else lab[1:])
 
 
 def simulate_events_reference(
