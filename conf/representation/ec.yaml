@@ -1,0 +1,6 @@
+# Event cloud (paper Sec. 3.2): one point per active pixel (x, y, mean t, P, N), resampled to num_points.
+name: ec
+channels: 5
+num_points: 2048
+# raw: P/N are event counts (official code); normalized: divided by the pixel's event count (paper text)
+counts: raw
