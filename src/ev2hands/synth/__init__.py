@@ -25,6 +25,12 @@ _EXPORTS = {
     "make_subjects": "subjects",
     "split_of_subject": "subjects",
     "interhand_sequences": "interhand",
+    "simulate_sequence": "pipeline",
+    "iter_sequence": "pipeline",
+    "SequenceResult": "pipeline",
+    "Scene": "scene",
+    "SceneConfig": "scene",
+    "adaptive_sample_times": "sampling",
 }
 
 __all__ = sorted(_EXPORTS)
