@@ -11,7 +11,9 @@ os.environ.setdefault("WANDB_MODE", "disabled")
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 # Real recordings live next to the checkout (../shared/real_events); tests skip cleanly without them.
-REAL_EVENTS_DIR = Path(os.environ.get("EV2HANDS_REAL_EVENTS_DIR", REPO_ROOT.parent / "shared" / "real_events"))
+REAL_EVENTS_DIR = Path(
+    os.environ.get("EV2HANDS_REAL_EVENTS_DIR", REPO_ROOT.parent / "shared" / "real_events")
+)
 
 
 @pytest.fixture(scope="session")

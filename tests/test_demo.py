@@ -6,18 +6,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ev2hands.demo import DEMO_POSES, event_frame, render_hand_poses, run_demo
-
-
-def test_event_frame_colours_on_and_off_pixels() -> None:
-    x = np.array([1, 2, 2], dtype=np.uint16)
-    y = np.array([0, 1, 1], dtype=np.uint16)
-    p = np.array([1, -1, -1], dtype=np.int8)
-    image = event_frame(x, y, p, width=4, height=3)
-    assert image.shape == (3, 4, 3)
-    assert tuple(image[0, 1]) == (255, 170, 170)  # one ON event: reddish
-    assert tuple(image[1, 2]) == (85, 85, 255)  # two OFF events: stronger blue
-    assert (image[2] == 255).all()  # no events: white
+from ev2hands.demo import DEMO_POSES, render_hand_poses, run_demo
 
 
 def test_render_hand_poses_writes_grid_and_meshes(tmp_path) -> None:

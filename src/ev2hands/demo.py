@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DEMO_POSES", "event_frame", "main", "render_hand_poses", "run_demo", "simulate_clip"]
+__all__ = ["DEMO_POSES", "main", "render_hand_poses", "run_demo", "simulate_clip"]
 
 #: Named finger poses as PCA coefficients of the stand-in model (component 0 curls all fingers, 1 spreads
 #: them, 2 opposes the thumb, 3-6 curl index/middle/ring/pinky; see docs/hand_model.md).
@@ -110,22 +110,6 @@ def render_hand_poses(
     return png, mesh_paths
 
 
-def event_frame(x: np.ndarray, y: np.ndarray, p: np.ndarray, width: int, height: int) -> np.ndarray:
-    """``(H,W,3)`` uint8 picture of events: ON red, OFF blue, white background, saturating at 3 events."""
-    on = np.bincount(y[p > 0].astype(np.int64) * width + x[p > 0], minlength=width * height)
-    off = np.bincount(y[p < 0].astype(np.int64) * width + x[p < 0], minlength=width * height)
-    on = np.minimum(on.reshape(height, width) / 3.0, 1.0)
-    off = np.minimum(off.reshape(height, width) / 3.0, 1.0)
-    image = np.ones((height, width, 3))
-    image[..., 1] -= np.maximum(on, off)
-    image[..., 0] -= off
-    image[..., 2] -= on
-    return (np.clip(image, 0.0, 1.0) * 255).astype(np.uint8)
-
-
-LABEL_COLOURS = np.array([[40, 40, 40], [60, 200, 90], [70, 110, 235], [255, 255, 255]], dtype=np.uint8)
-
-
 def simulate_clip(
     out_dir: Path, action: str = "clap", duration_s: float = 0.25, seed: int = 0, window_us: int = 10_000
 ) -> tuple[Path, np.ndarray]:
@@ -135,6 +119,7 @@ def simulate_clip(
     from ev2hands.synth.actions import make_action
     from ev2hands.synth.camera import PinholeCamera
     from ev2hands.synth.pipeline import build_scene, load_hand_models, simulate_sequence
+    from ev2hands.synth.preview import label_image, polarity_image
     from ev2hands.synth.subjects import make_subjects
 
     camera = PinholeCamera.davis346()
@@ -151,11 +136,8 @@ def simulate_clip(
         chunk = events[sel]
         render = scene.render(scene.geometry(np.array([t_end], dtype=np.int64)))
         rgb = (np.clip(render.rgb, 0.0, 1.0) ** (1 / 2.2) * 255).astype(np.uint8)
-        if rgb.ndim == 2:  # pragma: no cover - defensive: grayscale render
-            rgb = np.repeat(rgb[..., None], 3, axis=-1)
-        frame = event_frame(chunk["x"], chunk["y"], chunk["p"], camera.width, camera.height)
-        labels = np.full((camera.height, camera.width, 3), 255, dtype=np.uint8)
-        labels[chunk["y"], chunk["x"]] = LABEL_COLOURS[np.minimum(chunk["label"], 3)]
+        frame = polarity_image(chunk["x"], chunk["y"], chunk["p"], camera.height, camera.width)
+        labels = label_image(chunk["x"], chunk["y"], chunk["label"], camera.height, camera.width)
         rows.append(np.concatenate([rgb, frame, labels], axis=1))
     png = out_dir / f"events_{action}.png"
     Image.fromarray(np.concatenate(rows, axis=0)).save(png)

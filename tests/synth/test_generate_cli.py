@@ -14,8 +14,8 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from ev2hands.generate.cli import run
-from ev2hands.generate.dataset import generate_dataset
 from ev2hands.paths import CONF_DIR
+from ev2hands.synth.dataset import generate_dataset
 from ev2hands.synth.manifest import DatasetStateError, file_sha256, tmp_shard_path
 
 REPO = Path(__file__).resolve().parents[2]

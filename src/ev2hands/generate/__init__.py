@@ -1,4 +1,7 @@
-"""``python -m ev2hands.generate``: dataset generation (logic in :mod:`ev2hands.generate.dataset`)."""
+"""``python -m ev2hands.generate``: dataset generation.
+
+Thin entry point: the logic is in :mod:`ev2hands.synth.dataset`, previews in :mod:`ev2hands.synth.preview`.
+"""
 
 from __future__ import annotations
 
