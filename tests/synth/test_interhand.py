@@ -223,3 +223,56 @@ def test_missing_files_and_bad_camera(tmp_path, models45):
         interhand_sequences(MANO_JSON, CAMERA_JSON, 0, "999", models=models45, num_pca_comps=45)
     with pytest.raises(ValueError, match=r"capture\(s\) \['5'\] not found"):
         load_interhand_mano(MANO_JSON, captures=[5])
+
+
+def test_isolated_keyframe_is_not_a_one_sample_flash(tmp_path, models45):
+    """A hand annotated at a single frame between gaps has no interval to be present in."""
+    mano = json.loads(MANO_JSON.read_text())
+    for frame in ("18", "42"):  # with 24, 30 already missing, the left hand at 36 is isolated
+        mano["0"][frame]["left"] = None
+    path = _write(tmp_path, mano)
+    seq = interhand_sequences(path, CAMERA_JSON, 0, "400002", models=models45, num_pca_comps=45)[0]
+    t_us = seq.timestamps(CAPTURE_FPS)
+    motion = seq.sample(t_us)
+    frame_of_t = np.round(t_us * CAPTURE_FPS / 1e6).astype(int)
+    assert not motion.present[(frame_of_t > 12) & (frame_of_t < 48), 0].any()
+    assert motion.present[frame_of_t <= 12, 0].all() and motion.present[:, 1].all()
+
+
+def test_camera_transform_is_the_hand_layer_one(models45):
+    """``world_to_camera_mano`` delegates to ``HandModel.transform_params`` (one implementation)."""
+    from ev2hands.synth.interhand import world_to_camera_mano
+
+    rng = np.random.default_rng(3)
+    root, transl, betas = (
+        rng.normal(0, 0.8, (4, 2, 3)),
+        rng.normal(0, 0.3, (4, 2, 3)),
+        rng.normal(0, 1, (4, 2, 10)),
+    )
+    R = Rotation.from_rotvec([0.3, -0.5, 0.9]).as_matrix()
+    t = np.array([0.1, -0.2, 0.7])
+    got_root, got_transl = world_to_camera_mano(models45, root, transl, betas, R, t)
+    for side, model in enumerate(models45):
+        go, tr = model.transform_params(
+            torch.as_tensor(root[:, side]),
+            torch.as_tensor(transl[:, side]),
+            torch.as_tensor(betas[:, side]),
+            torch.as_tensor(R),
+            torch.as_tensor(t),
+        )
+        np.testing.assert_allclose(got_root[:, side], go.double().numpy(), atol=1e-6)
+        np.testing.assert_allclose(got_transl[:, side], tr.double().numpy(), atol=1e-6)
+        # and the posed hand is the old one moved rigidly
+        zeros = torch.zeros(4, 45)
+        before = (
+            model(
+                torch.as_tensor(root[:, side]),
+                zeros,
+                torch.as_tensor(betas[:, side]),
+                torch.as_tensor(transl[:, side]),
+            )
+            .vertices.double()
+            .numpy()
+        )
+        after = model(go, zeros, torch.as_tensor(betas[:, side]), tr).vertices.double().numpy()
+        np.testing.assert_allclose(after, before @ R.T + t, atol=2e-5)

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from ev2hands.synth.interpolation import CubicTrack, SlerpTrack, split_at_gaps
-from ev2hands.synth.motion import MotionSequence, hand_meshes, matrix_to_rotvec, model_dtype, rotvec_to_matrix
+from ev2hands.synth.motion import MotionSequence, model_dtype
 
 __all__ = [
     "CAPTURE_FPS",
@@ -250,31 +250,38 @@ def _affine_pca_map(model: Any, num_pca_comps: int) -> tuple[np.ndarray, np.ndar
     return coeffs[1:] - bias, bias, mean
 
 
-def _wrist_pivot(models: Sequence[Any], betas: np.ndarray) -> np.ndarray:
-    """J0 of the shaped template, ``betas (N,2,10)`` → ``(N,2,3)``."""
-    num = betas.shape[0]
-    num_pca = _num_pca(models[0])
-    _, joints = hand_meshes(
-        models, np.zeros((num, 2, 3)), np.zeros((num, 2, num_pca)), betas, np.zeros((num, 2, 3))
-    )
-    return joints[:, :, 0]
-
-
-def _num_pca(model: Any) -> int:
-    for name in ("num_pca_comps", "ncomps"):
-        if hasattr(model, name):
-            return int(getattr(model, name))
-    return 6
-
-
 def world_to_camera_mano(
-    global_orient: np.ndarray, transl: np.ndarray, j0: np.ndarray, R: np.ndarray, t: np.ndarray
+    models: Sequence[Any],
+    global_orient: np.ndarray,
+    transl: np.ndarray,
+    betas: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Move MANO root params into the frame ``X' = R X + t``: ``R_root' = R R_root``,
-    ``transl' = R transl − J0 + R J0 + t`` (MANO rotates about J0). Shapes ``(..., 3)``; R ``(3,3)``."""
-    root = R @ rotvec_to_matrix(global_orient)
-    new_transl = transl @ R.T - j0 + j0 @ R.T + t
-    return matrix_to_rotvec(root), new_transl
+    """Both hands' root parameters ``(N,2,3)`` (shapes ``betas (N,2,10)``) in the frame ``X' = R X + t``.
+
+    One implementation for the whole project: each hand goes through its model's
+    :meth:`~ev2hands.hands.layer.HandModel.transform_params` (``R_root' = R R_root``, ``transl' = R transl −
+    J0 + R J0 + t`` with J0 the shaped rest wrist, MANO's rotation pivot). Returns float64 arrays.
+    """
+    import torch
+
+    if len(models) != 2:
+        raise ValueError(f"models: expected (left_model, right_model), got {len(models)} models")
+    roots, transls = [], []
+    for side, model in enumerate(models):
+        dtype = model_dtype(model)
+        with torch.no_grad():
+            root, moved = model.transform_params(
+                torch.as_tensor(global_orient[:, side], dtype=dtype),
+                torch.as_tensor(transl[:, side], dtype=dtype),
+                torch.as_tensor(betas[:, side], dtype=dtype),
+                torch.as_tensor(R, dtype=dtype),
+                torch.as_tensor(t, dtype=dtype),
+            )
+        roots.append(root.double().numpy())
+        transls.append(moved.double().numpy())
+    return np.stack(roots, axis=1), np.stack(transls, axis=1)
 
 
 class InterHandMotion(MotionSequence):
@@ -375,8 +382,7 @@ def interhand_sequences(
     names = load_interhand_sequence_names(data_json) if data_json is not None else {}
 
     # Camera-frame root and translation at every keyframe; absolute finger rotations.
-    j0 = _wrist_pivot(models, cap.shape)
-    root_cam, transl_cam = world_to_camera_mano(cap.pose[..., :3], cap.trans, j0, cam.R, cam.t)
+    root_cam, transl_cam = world_to_camera_mano(models, cap.pose[..., :3], cap.trans, cap.shape, cam.R, cam.t)
     pca_map = [_affine_pca_map(model, int(num_pca_comps)) for model in models]
     fingers_abs = cap.pose[..., 3:] + np.stack([pca_map[0][2], pca_map[1][2]])[None]
     rotvecs = np.concatenate(
@@ -399,6 +405,8 @@ def interhand_sequences(
         for side in range(2):
             have = np.flatnonzero(cap.present[group, side])
             for run in split_at_gaps(frames[have], max_hand_gap_frames):
+                if run.size < 2:
+                    continue  # an isolated keyframe: no interval to be present in (no one-sample flash)
                 idx = group[have[run]]
                 times = key_t[have[run]]
                 tracks[side].append(
