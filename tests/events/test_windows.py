@@ -15,6 +15,8 @@ from ev2hands.events.windows import (
     window_bounds,
 )
 
+W, H = 346, 260
+
 
 def make_stream(n: int = 20_000, seed: int = 0, gap: tuple[int, int] | None = None) -> EventStream:
     rng = np.random.default_rng(seed)
@@ -203,6 +205,20 @@ def test_iter_windows_from_path_equals_in_memory(tmp_path):
     got = list(iter_windows(path, min_events=2048, chunk_events=4096))
     assert len(ref) > 10
     assert_same_windows(got, ref)
+
+
+def test_iter_windows_from_path_passes_reader_options(tmp_path):
+    s = make_stream(30_000)
+    path = tmp_path / "plain.npy"  # plain (5, N) table in t, x, y, p, label order: needs columns=
+    np.save(path, np.stack([s.t, s.x, s.y, s.p, s.label]).astype(np.int64))
+    ref = list(iter_windows(s, min_events=1024))
+    it = iter_windows(path, min_events=1024, chunk_events=2048, columns="txypl", width=W, height=H)
+    first = next(it)
+    assert_same_windows([first, *it], ref)
+    with pytest.raises(ValueError, match="does not accept option"):
+        next(iter_windows(path, columns="txypl", width=W, height=H, nonsense=1))
+    with pytest.raises(ValueError, match="need a file path"):
+        next(iter_windows(s, columns="txyp"))
 
 
 def test_iter_windows_rejects_other_inputs():

@@ -16,11 +16,11 @@ Conventions (see ``docs/event_representations.md``):
 
 from __future__ import annotations
 
-import inspect
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -144,18 +144,16 @@ def count_window_bounds(
     return start_idx, end_idx, ends_t.astype(np.int64, copy=False)
 
 
-def _iter_stream_chunks(path: str | PathLike[str], chunk_events: int) -> Iterator[EventStream]:
-    from . import readers  # lazy: the readers module is optional at import time
-
-    chunker = getattr(readers, "iter_event_chunks", None)
-    if chunker is not None:
-        params = inspect.signature(chunker).parameters
-        size_kw = next((k for k in ("chunk_events", "chunk_size", "max_events") if k in params), None)
-        yield from chunker(path, **({size_kw: chunk_events} if size_kw else {}))
-        return
-    stream = readers.read_events(path)
-    for i in range(0, len(stream), chunk_events):
-        yield stream[i : i + chunk_events]
+def _check_window_args(
+    window_us: int, stride_us: int, min_events: int | None, count: int | None, count_stride: int | None
+) -> tuple[int, int, int | None, int | None, int | None]:
+    return (
+        _check_positive("window_us", window_us),
+        _check_positive("stride_us", stride_us),
+        None if min_events is None else _check_positive("min_events", min_events),
+        None if count is None else _check_positive("count", count),
+        None if count_stride is None else _check_positive("count_stride", count_stride),
+    )
 
 
 def _windows_in_memory(
@@ -276,6 +274,7 @@ def iter_windows(
     chunk_events: int = DEFAULT_CHUNK_EVENTS,
     skip_empty: bool = False,
     count_stride: int | None = None,
+    **read_options: Any,
 ) -> Iterator[Window]:
     """Yield :class:`Window` s in temporal order (deterministic).
 
@@ -285,19 +284,20 @@ def iter_windows(
     An :class:`EventStream` is windowed in memory (window events are views). A path is read lazily in chunks
     of ``chunk_events`` through ``ev2hands.events.readers``, keeping only the events a later window can still
     need, so memory is bounded by about one window plus one chunk; results equal the in-memory path.
+    ``read_options`` (``format=``, ``columns=``, ``time_unit=``, ...) go to
+    :func:`ev2hands.events.readers.iter_event_chunks` and are only accepted with a path.
     ``skip_empty=True`` drops windows without events (indices ``k`` keep counting, so they show the gaps);
     by default empty windows are yielded with an empty stream.
     """
-    window_us = _check_positive("window_us", window_us)
-    stride_us = _check_positive("stride_us", stride_us)
-    if min_events is not None:
-        min_events = _check_positive("min_events", min_events)
-    if count is not None:
-        count = _check_positive("count", count)
-    if count_stride is not None:
-        count_stride = _check_positive("count_stride", count_stride)
+    window_us, stride_us, min_events, count, count_stride = _check_window_args(
+        window_us, stride_us, min_events, count, count_stride
+    )
     chunk_events = _check_positive("chunk_events", chunk_events)
     if isinstance(stream_or_path, EventStream):
+        if read_options:
+            raise ValueError(
+                f"iter_windows: reader option(s) {sorted(read_options)} need a file path, not an EventStream"
+            )
         yield from _windows_in_memory(
             stream_or_path, window_us, stride_us, min_events, count, count_stride, skip_empty
         )
@@ -306,10 +306,10 @@ def iter_windows(
         raise ValueError(
             f"iter_windows expects an EventStream or a file path, got {type(stream_or_path).__name__}"
         )
-    yield from _windows_streamed(
-        _iter_stream_chunks(Path(stream_or_path), chunk_events), window_us, stride_us, min_events, count,
-        count_stride, skip_empty,
-    )
+    from .readers import iter_event_chunks
+
+    chunks = iter_event_chunks(Path(stream_or_path), chunk_events=chunk_events, **read_options)
+    yield from _windows_streamed(chunks, window_us, stride_us, min_events, count, count_stride, skip_empty)
 
 
 def iter_windows_from_chunks(
@@ -326,8 +326,9 @@ def iter_windows_from_chunks(
 
     ``stats``, if given, receives ``max_buffered``: the most events held at once (buffer incl. new chunk).
     """
-    window_us = _check_positive("window_us", window_us)
-    stride_us = _check_positive("stride_us", stride_us)
+    window_us, stride_us, min_events, count, count_stride = _check_window_args(
+        window_us, stride_us, min_events, count, count_stride
+    )
     yield from _windows_streamed(
         chunks, window_us, stride_us, min_events, count, count_stride, skip_empty, stats
     )
