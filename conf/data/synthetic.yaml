@@ -12,5 +12,7 @@ window_us: 2000
 stride_us: 1000
 min_events: null
 count: 2048
+count_stride: null  # events between count-window starts; null = count // 2
+label_rule: ${oc.select:representation.label_rule,unanimous}
 augment: ${augment}
 seed: ${oc.select:seed,0}

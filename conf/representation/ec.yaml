@@ -4,3 +4,5 @@ channels: 5
 num_points: 2048
 # raw: P/N are event counts (official code); normalized: divided by the pixel's event count (paper text)
 counts: raw
+# per-point labels: unanimous (a pixel whose events disagree -> class 3) or majority (> half, else 3)
+label_rule: unanimous

@@ -181,3 +181,13 @@ def test_aedat4_events_are_undistorted_with_the_gt_dist(tmp_path: Path) -> None:
     np.testing.assert_array_equal(raw.stream.x, x)
     assert len(und.stream) <= n and not np.array_equal(und.stream.x[:100], raw.stream.x[:100])
     np.testing.assert_array_equal(und.dist, dist)
+
+
+def test_real_lnes_training_items_are_augmented(real_dir: Path) -> None:
+    path = real_dir / "subject_3_event.pickle"
+    kwargs = dict(representation="lnes", train=True, lnes_window_us=5000)
+    plain = RealEventsDataset([path], **kwargs)
+    flipped = RealEventsDataset([path], augment=EventAugmentation(polarity_flip_prob=1.0), **kwargs)
+    a, b = plain[(0, 10)]["events"], flipped[(0, 10)]["events"]
+    assert a.abs().sum() > 0
+    assert torch.equal(b, a.flip(0))  # the ON and OFF channels swap

@@ -358,3 +358,18 @@ def test_spawned_workers_give_the_same_items(tiny_dataset: Path) -> None:
                         collate_fn=collate_event_batch)  # fmt: skip
     spawned = torch.cat([b["events"] for b in loader])
     assert torch.equal(spawned, torch.stack([ds[i]["events"] for i in range(len(ds))]))
+
+
+def test_augmentation_draws_are_independent_of_the_resampling_stream(tiny_dataset: Path) -> None:
+    drawn = []
+
+    def record(stream, rng):
+        drawn.append(rng.random(16))
+        return stream
+
+    ds = SyntheticEventsDataset(tiny_dataset, "val", train=True, augment=record)
+    ds[(3, 6)]
+    resampling = np.random.default_rng(item_seed(0, 6, 3)).random(16)
+    assert not np.allclose(drawn[0], resampling)  # the two streams share no draws
+    ds[(3, 6)]
+    np.testing.assert_array_equal(drawn[1], drawn[0])  # still seeded by (seed, epoch, index)

@@ -162,6 +162,7 @@ class SyntheticEventsDataModule(_EventDataModule):
         drop_last: bool = False,
         eval_batch_size: int | None = None,
         splits: Mapping[str, str] | None = None,
+        label_rule: str = "unanimous",
     ) -> None:
         super().__init__(batch_size, num_workers, seed, pin_memory, drop_last, eval_batch_size)
         self.root = Path(root)
@@ -170,7 +171,7 @@ class SyntheticEventsDataModule(_EventDataModule):
         self.dataset_kwargs: dict[str, Any] = dict(
             representation=representation, window=window, window_us=window_us, stride_us=stride_us,
             min_events=min_events, count=count, count_stride=count_stride, num_points=num_points,
-            counts=counts, seed=seed, lnes_window_us=lnes_window_us,
+            counts=counts, seed=seed, lnes_window_us=lnes_window_us, label_rule=label_rule,
         )  # fmt: skip
 
     def prepare_data(self) -> None:

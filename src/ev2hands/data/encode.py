@@ -33,6 +33,7 @@ def encode_window(
     labels: np.ndarray | None = None,
     lnes_window_us: int = 100_000,
     t_end_us: int | None = None,
+    label_rule: str = "unanimous",
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Encode a window's events.
 
@@ -40,7 +41,8 @@ def encode_window(
         ``(events, point_labels)``: ``events`` float32 ``(M, 5)`` (``ec``), ``(M, 4)`` (``raw``) or
         ``(2, H, W)`` (``lnes``); ``point_labels`` int64 ``(M,)`` aligned with the points, or ``None`` when
         no ``labels`` are given or for ``lnes`` (an image has no points). ``t_end_us`` is the time the
-        LNES image is taken at (default: one µs after the last event).
+        LNES image is taken at (default: one µs after the last event). ``label_rule`` is the EC pixel-label
+        rule (``"unanimous"`` or ``"majority"``, see :func:`ev2hands.events.representations.event_clouds`).
     """
     from ev2hands.events import representations as reps
 
@@ -48,7 +50,8 @@ def encode_window(
     point_labels = None
     if representation == "ec":
         out = reps.event_cloud(
-            x, y, t, p, width, height, num_points=num_points, counts=counts, seed=seed, labels=labels
+            x, y, t, p, width, height, num_points=num_points, counts=counts, seed=seed, labels=labels,
+            label_rule=label_rule,
         )
         events, point_labels = out if labels is not None else (out, None)
     elif representation == "raw":

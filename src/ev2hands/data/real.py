@@ -19,14 +19,14 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch.utils.data import Dataset
 
 from ev2hands.events.stream import EventStream
 
-from .encode import augment_window, check_representation, encode_window, jittered_window_us
+from .base import WindowDataset
+from .encode import check_representation, encode_window
 from .synthetic import Augment
 from .targets import hands_present, nearest_frame, project_joints
-from .windows import WindowIndex, item_seed, sequence_windows
+from .windows import WindowIndex, sequence_windows
 
 __all__ = [
     "RECORDING_SUFFIXES",
@@ -167,7 +167,7 @@ def load_recording(path: str | os.PathLike[str], undistort: bool = True) -> Reco
     return Recording(name, subject, path, stream, frame_t, joints, present, K, dist)
 
 
-class RealEventsDataset(Dataset):
+class RealEventsDataset(WindowDataset):
     """Time windows of real recordings with 3D/2D joint targets at each window's end.
 
     Windows: ``window_us`` long every ``stride_us`` and at least ``min_events`` events (the Ev2Hands-R rule;
@@ -211,6 +211,7 @@ class RealEventsDataset(Dataset):
         self.seed = int(seed)
         self.train = bool(train)
         self.lnes_window_us = int(lnes_window_us)
+        self.window = "time"
         self.window_us = int(window_us)
         self.min_events = None if min_events is None else int(min_events)
         self.epoch = 0
@@ -266,18 +267,6 @@ class RealEventsDataset(Dataset):
             num_empty=num_empty,
         )
 
-    @property
-    def num_empty_windows(self) -> int:
-        """Empty windows dropped while building the index."""
-        return self.index.num_empty
-
-    def __len__(self) -> int:
-        return len(self.index)
-
-    def set_epoch(self, epoch: int) -> None:
-        """Epoch used for training randomness when an item is asked for by a plain integer index."""
-        self.epoch = int(epoch)
-
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_recordings"] = {}
@@ -293,28 +282,12 @@ class RealEventsDataset(Dataset):
 
     def __getitem__(self, index: int | tuple[int, int]) -> dict[str, Any]:
         """Item ``index`` (or ``(epoch, index)`` from :class:`~ev2hands.data.datamodules.EpochSampler`)."""
-        epoch, i = (int(index[0]), int(index[1])) if isinstance(index, tuple) else (self.epoch, int(index))
-        if not -len(self) <= i < len(self):
-            raise IndexError(f"index {i} out of range for {len(self)} windows")
-        i %= len(self)
+        i, seed = self.resolve(index)
         number = int(self.index.source[i])
         rec = self.recording(number)
         s, e, frame = int(self.index.start[i]), int(self.index.end[i]), int(self.index.target[i])
         t_end = int(self.index.t_end_us[i])
-        seed = item_seed(self.seed, i, epoch if self.train else None)
-        augment = self.augment if self.train else None
-        if augment is not None and self.representation != "lnes":
-            rng = np.random.default_rng(seed)
-            t_from = t_end - jittered_window_us(augment, self.window_us, rng)
-            if t_from != t_end - self.window_us:
-                s = int(np.searchsorted(rec.stream.t[:e], t_from, side="left"))
-                if self.min_events is not None:
-                    s = min(s, max(e - self.min_events, 0))
-                s = min(s, e - 1)
-            stream = rec.stream[s:e]
-            stream = augment_window(augment, stream, rng, (min(t_from, int(stream.t[0])), t_end))
-        else:
-            stream = rec.stream[s:e]
+        stream = self.training_events(rec.stream.t, lambda i0, i1: rec.stream[i0:i1], 0, s, e, t_end, seed)
         events, _ = encode_window(
             stream.x, stream.y, stream.t, stream.p, rec.stream.width, rec.stream.height,
             representation=self.representation, num_points=self.num_points, counts=self.counts, seed=seed,

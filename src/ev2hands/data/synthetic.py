@@ -12,13 +12,13 @@ from typing import Any
 import h5py
 import numpy as np
 import torch
-from torch.utils.data import Dataset
 
 from ev2hands.events.stream import EventStream
 
-from .encode import augment_window, check_representation, encode_window, jittered_window_us
+from .base import WindowDataset
+from .encode import check_representation, encode_window
 from .targets import project_joints, zero_missing_hands
-from .windows import WindowIndex, item_seed, sequence_windows
+from .windows import WindowIndex, sequence_windows
 
 __all__ = ["DatasetNotFoundError", "SyntheticEventsDataset", "generate_command", "load_manifest"]
 
@@ -83,7 +83,7 @@ class _ShardInfo:
     event_offset: np.ndarray  # (S+1,)
 
 
-class SyntheticEventsDataset(Dataset):
+class SyntheticEventsDataset(WindowDataset):
     """Windows of the synthetic shards of one split, each encoded with its targets at the window's end.
 
     ``__getitem__(i)`` is a pure function of ``(i, seed)`` (plus the epoch when ``train=True``): no internal
@@ -99,8 +99,10 @@ class SyntheticEventsDataset(Dataset):
         representation: ``"ec"`` (event cloud ``(M, 5)``), ``"raw"`` (points ``(M, 4)``) or ``"lnes"``
             (image ``(2, H, W)`` over the ``lnes_window_us`` before the window's end).
         window: ``"time"`` (``window_us`` every ``stride_us``, extended to ``min_events``) or ``"count"``
-            (``count`` events every ``count_stride`` events, default ``count``).
+            (``count`` events every ``count_stride`` events, default ``count // 2``).
         num_points, counts: ``M`` and the EC count channels (``"raw"`` or ``"normalized"``).
+        label_rule: EC per-point labels: ``"unanimous"`` (a pixel whose events disagree → class 3) or
+            ``"majority"`` (more than half of the pixel's events, else 3).
         augment: an ``EventAugmentation`` (or a callable ``augment(stream, rng) -> stream``) applied to the
             raw events when ``train=True``; its ``window_scale_range`` re-cuts time windows as
             ``[t_end - w', t_end)`` (looking back at most the window's own number of events).
@@ -125,6 +127,7 @@ class SyntheticEventsDataset(Dataset):
         train: bool = False,
         count_stride: int | None = None,
         lnes_window_us: int = 100_000,
+        label_rule: str = "unanimous",
     ) -> None:
         check_representation(representation)
         self.root = Path(root)
@@ -136,6 +139,7 @@ class SyntheticEventsDataset(Dataset):
         self.seed = int(seed)
         self.train = bool(train)
         self.lnes_window_us = int(lnes_window_us)
+        self.label_rule = label_rule
         self.window = window
         self.window_us = int(window_us)
         self.min_events = None if min_events is None else int(min_events)
@@ -166,11 +170,6 @@ class SyntheticEventsDataset(Dataset):
             raise ValueError(f"{manifest_path}: split {split!r} has no non-empty windows in {files}")
         self._files: dict[int, dict[str, h5py.Dataset]] = {}
         self._pid = os.getpid()
-
-    @property
-    def num_empty_windows(self) -> int:
-        """Empty windows dropped while building the index."""
-        return self.index.num_empty
 
     def _index_shard(
         self,
@@ -265,13 +264,6 @@ class SyntheticEventsDataset(Dataset):
         info = _ShardInfo(name, K, width, height, seq_ids, actions, subjects, event_offset)
         return info, WindowIndex.concatenate(parts)
 
-    def __len__(self) -> int:
-        return len(self.index)
-
-    def set_epoch(self, epoch: int) -> None:
-        """Epoch used for training randomness when an item is asked for by a plain integer index."""
-        self.epoch = int(epoch)
-
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_files"] = {}
@@ -291,46 +283,26 @@ class SyntheticEventsDataset(Dataset):
             self._files[number] = handles
         return handles
 
-    def _recut_start(self, t: Any, seq_start: int, start: int, end: int, t_from: int) -> int:
-        """Start index of ``[t_from, t_end)`` (re-cut window), looking back at most ``end - start`` events."""
-        lo = max(seq_start, start - (end - start))
-        new_start = lo + int(np.searchsorted(np.asarray(t[lo:end]), t_from, side="left"))
-        if self.min_events is not None:
-            new_start = min(new_start, max(end - self.min_events, seq_start))
-        return min(new_start, end - 1)
-
     def __getitem__(self, index: int | tuple[int, int]) -> dict[str, Any]:
         """Item ``index`` (or ``(epoch, index)`` from :class:`~ev2hands.data.datamodules.EpochSampler`)."""
-        epoch, i = (int(index[0]), int(index[1])) if isinstance(index, tuple) else (self.epoch, int(index))
-        if not -len(self) <= i < len(self):
-            raise IndexError(f"index {i} out of range for {len(self)} windows")
-        i %= len(self)
+        i, seed = self.resolve(index)
         number = int(self.index.source[i])
         seq = int(self.index.sequence[i])
         s, e, g = int(self.index.start[i]), int(self.index.end[i]), int(self.index.target[i])
         shard = self.shards[number]
         h = self._file(number)
         t_end = int(self.index.t_end_us[i])
-        seed = item_seed(self.seed, i, epoch if self.train else None)
-        rng = np.random.default_rng(seed)
-        augment = self.augment if self.train else None
-        t_from = None
-        if self.window == "time" and self.representation != "lnes":
-            t_from = t_end - jittered_window_us(augment, self.window_us, rng)
-            if t_from != t_end - self.window_us:
-                s = self._recut_start(h["events/t"], int(shard.event_offset[seq]), s, e, t_from)
-        stream = EventStream(
-            x=h["events/x"][s:e], y=h["events/y"][s:e], t=h["events/t"][s:e], p=h["events/p"][s:e],
-            width=shard.width, height=shard.height, label=h["events/label"][s:e],
-        )  # fmt: skip
-        if augment is not None:
-            t_window = None if t_from is None else (min(t_from, int(stream.t[0])), t_end)
-            stream = augment_window(augment, stream, rng, t_window)
+
+        def read(i0: int, i1: int) -> EventStream:
+            x, y, t, p, label = (h[f"events/{k}"][i0:i1] for k in EVENT_FIELDS)
+            return EventStream(x, y, t, p, shard.width, shard.height, label)
+
+        stream = self.training_events(h["events/t"], read, int(shard.event_offset[seq]), s, e, t_end, seed)
         events, point_labels = encode_window(
             stream.x, stream.y, stream.t, stream.p, shard.width, shard.height,
             representation=self.representation, num_points=self.num_points, counts=self.counts,
             seed=seed, labels=stream.label, lnes_window_us=self.lnes_window_us,
-            t_end_us=t_end,
+            t_end_us=t_end, label_rule=self.label_rule,
         )  # fmt: skip
         present = np.asarray(h["gt/present"][g], dtype=bool)
         hands = zero_missing_hands(

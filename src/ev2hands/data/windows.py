@@ -72,7 +72,7 @@ def sequence_windows(
     Args:
         t_us: ``(N,)`` event times of the sequence, non-decreasing (µs).
         window: ``"time"`` (``window_us`` long every ``stride_us``, extended to ``min_events`` events) or
-            ``"count"`` (``count`` consecutive events every ``count_stride`` events, default ``count``).
+            ``"count"`` (``count`` consecutive events every ``count_stride`` events, default ``count // 2``).
 
     Returns:
         ``(start (W,), end (W,), t_end_us (W,), num_empty)``: local event indices and predicted times of the
