@@ -193,22 +193,103 @@ def test_unknown_action_is_a_clear_error(tmp_path) -> None:
         generate_dataset(_cfg(tmp_path, "motion.actions=[palm_wave,jazz_hands]"))
 
 
-def test_interhand_motion_source(tmp_path) -> None:
+def _gt_joints(models, motion, t_us: np.ndarray) -> np.ndarray:
+    from ev2hands.synth.motion import hand_meshes
+
+    hm = motion.sample(t_us)
+    return hand_meshes(models, hm.global_orient, hm.hand_pose, hm.betas, hm.transl, hm.present, 0.0)[1]
+
+
+def _sequence_gt(path: Path, index: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Local GT times, joints, present and the stored duration of sequence ``index`` of a shard."""
+    with h5py.File(path) as f:
+        lo, hi = f["sequences/gt_offset"][index : index + 2]
+        start = int(f["sequences/t_start_us"][index])
+        return (
+            f["gt/t"][lo:hi] - start,
+            f["gt/joints"][lo:hi],
+            f["gt/present"][lo:hi],
+            int(f["sequences/duration_us"][index]),
+        )
+
+
+def test_interhand_source_with_official_time_scale_end_to_end(tmp_path) -> None:
+    """motion=interhand + time_scale=0.03: each sequence is the first duration/0.03 s of a capture, and the
+    stored GT is exactly that capture motion (loader → camera frame → slerp/spline) at the stamped times."""
+    from ev2hands.synth.interhand import interhand_sequences
+    from ev2hands.synth.pipeline import load_hand_models
+
     fixtures = REPO / "tests" / "synth" / "fixtures"
     cfg = _cfg(
         tmp_path,
         "motion=interhand",
         f"interhand_dir={fixtures}",
+        "time_scale=0.03",
+        "size.sequences_per_shard=2",
         "size.splits.train.num_sequences=0",
         "size.splits.val.num_sequences=0",
-        "size.splits.test.duration_s=0.03",
+        "size.splits.test.num_sequences=2",
+        "size.splits.test.duration_s=0.005",
     )
     summary = generate_dataset(cfg)
     assert summary["generated"] == ["test-00000.h5"] and summary["num_events"] > 0
     man = json.loads((tmp_path / "manifest.json").read_text())
-    assert man["actions"] == ["interhand"]
+    assert man["actions"] == ["interhand"] and man["totals"]["duration_s"] == pytest.approx(0.01)
+    models = load_hand_models(6, False)
+    captures = interhand_sequences(
+        fixtures / "InterHand2.6M_test_MANO_NeuralAnnot.json",
+        fixtures / "InterHand2.6M_test_camera.json",
+        0,
+        "400002",
+        models=models,
+        data_json=fixtures / "InterHand2.6M_test_data.json",
+    )
+    for index in (0, 1):
+        t_us, joints, present, duration = _sequence_gt(tmp_path / "test-00000.h5", index)
+        assert duration == 5000 and t_us.tolist() == list(range(0, 5001, 1000))
+        expected = _gt_joints(models, captures[index].with_time_scale(0.03), t_us)
+        np.testing.assert_allclose(joints, expected, atol=1e-5)
+        assert present.all()
+        # 1 ms stamped = 33.3 ms of capture: the stored GT is not the real-time motion.
+        real = _gt_joints(models, captures[index], t_us)
+        assert np.abs(joints[-1] - real[-1]).max() > 1e-3
+    with h5py.File(tmp_path / "test-00000.h5") as f:
+        counts = np.bincount(f["events/label"][:], minlength=3)
+    assert counts[1] > 0 and counts[2] > 0
     with pytest.raises(ValueError, match="missing"):
         generate_dataset(_cfg(tmp_path / "x", "motion=interhand", f"interhand_dir={tmp_path}"))
+
+
+def test_procedural_time_scale_keeps_the_stamped_duration(tmp_path) -> None:
+    """time_scale=0.03 with a procedural action: duration_s stays the recorded length, the motion inside it
+    is duration_s / 0.03 seconds long (the official 33x compression)."""
+    from ev2hands.synth.actions import make_action
+    from ev2hands.synth.dataset import plan_dataset
+    from ev2hands.synth.pipeline import load_hand_models
+    from ev2hands.synth.subjects import make_subject
+
+    cfg = _cfg(
+        tmp_path,
+        "time_scale=0.03",
+        "stage=shards",
+        "shard=0",
+        "size.splits.train.duration_s=0.003",
+        "motion.actions=[wrist_rotation]",
+    )
+    generate_dataset(cfg)
+    spec = plan_dataset(cfg)[0].sequences[0]
+    t_us, joints, _, duration = _sequence_gt(tmp_path / "train-00000.h5", 0)
+    assert duration == 3000 and t_us[-1] == 3000
+    models = load_hand_models(6, False)
+    motion = make_action(
+        "wrist_rotation",
+        0.003 / 0.03,
+        make_subject(spec.subject_id),
+        spec.motion_seed,
+        models=models,
+        time_scale=0.03,
+    )
+    np.testing.assert_allclose(joints, _gt_joints(models, motion, t_us), atol=1e-5)
 
 
 def test_preview_writes_the_panels(dataset, tmp_path) -> None:

@@ -244,15 +244,22 @@ def _interhand_sequences(cfg: dict[str, Any], split: str, models: Any = None) ->
 
 
 def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
-    """The MotionSequence of a planned sequence (procedural action or an InterHand2.6M capture)."""
+    """The MotionSequence of a planned sequence (procedural action or an InterHand2.6M capture).
+
+    ``seq.duration_s`` is the *stamped* (recorded) length for both sources: with ``time_scale`` s < 1 a
+    procedural sequence performs ``duration_s / s`` seconds of motion, and an InterHand2.6M sequence is cut
+    after ``duration_s / s`` seconds of capture (it may be shorter than ``duration_s`` if the capture is).
+    """
     time_scale = float(cfg.get("time_scale", 1.0))
+    if not np.isfinite(time_scale) or time_scale <= 0:
+        raise ValueError(f"time_scale: expected a finite positive factor, got {time_scale}")
     num_pca = int(cfg["hand_model"]["num_pca_comps"])
     if cfg.get("motion", {}).get("source", "procedural") == "interhand":
         seqs = _interhand_sequences(cfg, seq.split, models)
         motion = seqs[seq.source_index % len(seqs)]
-        if seq.duration_s * 1e6 < motion.duration_us:
-            motion = _truncated(motion, seq.duration_s)
-        return motion.with_time_scale(time_scale) if time_scale != motion.time_scale else motion
+        if time_scale != motion.time_scale:
+            motion = motion.with_time_scale(time_scale)
+        return _truncated(motion, seq.duration_s) if seq.duration_s * 1e6 < motion.duration_us else motion
     from ev2hands.synth.actions import make_action
     from ev2hands.synth.subjects import make_subject
 
@@ -260,7 +267,7 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
     params = dict((cfg.get("motion", {}).get("params") or {}).get(seq.action) or {})
     return make_action(
         seq.action,
-        seq.duration_s,
+        seq.duration_s / time_scale,
         subject,
         seq.motion_seed,
         models=models,
@@ -271,7 +278,7 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
 
 
 def _truncated(motion: Any, duration_s: float) -> Any:
-    """The first ``duration_s`` seconds of a motion (a shallow copy with a shorter native duration)."""
+    """The first ``duration_s`` *stamped* seconds of a motion (a shallow copy, shorter native duration)."""
     import copy
 
     short = copy.copy(motion)
@@ -405,6 +412,9 @@ def generate_shard(
                     writer.add_gt(chunk.gt_t, chunk.gt)
             writer.end_sequence()
             stats_all.append(stats)
+            shortfall = round(seq.duration_s * 1e6) - int(motion.duration_us)
+            if progress is not None and shortfall > 0:
+                progress(shortfall)  # a capture shorter than planned: keep the bar's total honest
         record = writer.finish(
             {
                 "config_sha256": config_fingerprint(cfg),
