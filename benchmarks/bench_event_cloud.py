@@ -87,27 +87,13 @@ def synthetic_stream(num_events: int, seed: int = 0) -> tuple[np.ndarray, ...]:
 
 
 def real_stream() -> tuple[np.ndarray, ...] | None:
+    """The DAVIS346 recording's events, or ``None`` when the shared recordings are absent."""
     if not REAL_FILE.is_file():
         return None
-    try:
-        from ev2hands.events import read_events
+    from ev2hands.events import read_events
 
-        s = read_events(REAL_FILE)
-        return s.x, s.y, s.t, s.p
-    except Exception:  # reader not available: read with dv-processing directly
-        try:
-            import dv_processing as dv
-        except ImportError:
-            return None
-        rec = dv.io.MonoCameraRecording(str(REAL_FILE))
-        parts = []
-        while rec.isRunning():
-            batch = rec.getNextEventBatch()
-            if batch is not None and len(batch):
-                parts.append(batch.numpy())
-        a = np.concatenate(parts)
-        p = np.where(a["polarity"] > 0, 1, -1).astype(np.int8)
-        return a["x"].astype(np.uint16), a["y"].astype(np.uint16), a["timestamp"].astype(np.int64), p
+    s = read_events(REAL_FILE)
+    return s.x, s.y, s.t, s.p
 
 
 def best_time(fn: Callable[[], object], repeats: int) -> float:
