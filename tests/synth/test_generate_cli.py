@@ -179,13 +179,27 @@ def test_sharded_runs_then_manifest_stage(dataset, tmp_path) -> None:
         generate_dataset(_cfg(out, "shard=4"))
 
 
-def test_plan_covers_every_action_and_both_splits_in_tiny() -> None:
+def test_tiny_plan_has_every_action_all_splits_and_disjoint_subjects() -> None:
+    from ev2hands.synth.actions import ACTIONS
+    from ev2hands.synth.dataset import plan_dataset
+    from ev2hands.synth.subjects import split_of_subject
+
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = OmegaConf.to_container(compose("generate", overrides=["size=tiny", "output_dir=/nonexistent"]))
+    assert isinstance(cfg, dict)
+    plan = plan_dataset(cfg)
+    seqs = [q for shard in plan for q in shard.sequences]
+    by_split = {split: [q for q in seqs if q.split == split] for split in ("train", "val", "test")}
+    assert all(by_split.values())
+    assert {q.action for q in by_split["train"]} == set(ACTIONS)  # every action in train alone
+    subjects = {split: {q.subject_id for q in qs} for split, qs in by_split.items()}
+    assert not (subjects["train"] & subjects["val"]) and not (subjects["train"] & subjects["test"])
+    assert not (subjects["val"] & subjects["test"])
+    assert all(split_of_subject(i) == split for split, ids in subjects.items() for i in ids)
+    assert len({q.seed_key for q in seqs}) == len(seqs)  # no two sequences share a seed
+    assert all(s.name.startswith(f"{s.split}-") for s in plan)
     summary = generate_dataset({**cfg, "stage": "plan"})
-    actions = {a for s in summary["shards"] for a in s["actions"]}
-    assert len(actions) == 8
-    assert {s["file"].split("-")[0] for s in summary["shards"]} == {"train", "val", "test"}
+    assert [s["file"] for s in summary["shards"]] == [s.name for s in plan]
 
 
 def test_unknown_action_is_a_clear_error(tmp_path) -> None:
@@ -294,19 +308,33 @@ def test_procedural_time_scale_keeps_the_stamped_duration(tmp_path) -> None:
 
 def test_preview_writes_the_panels(dataset, tmp_path) -> None:
     from PIL import Image
+    from scipy.ndimage import binary_dilation
 
     from ev2hands.generate.preview import main
+    from ev2hands.synth.preview import LABEL_COLOURS
 
     out, _ = dataset
     png = main([str(out / "train-00000.h5"), "--out", str(tmp_path / "p.png"), "--time", "0.015"])
     with Image.open(png) as im:
         assert im.size == (4 * 346, 260)
         arr = np.asarray(im)
-    label_panel = arr[:, 3 * 346 :]
-    assert (label_panel.sum(-1) > 0).sum() > 500  # hands are visible in the label map
+    by_label, label_map = arr[:, 2 * 346 : 3 * 346], arr[:, 3 * 346 :]
+    # The re-rendered label map lines up with the events of the window ending at that time: events
+    # labelled left/right lie on (within 3 px of) that hand's rendered mask, not on the other hand's.
+    for side, other in ((1, 2), (2, 1)):
+        events = (by_label == LABEL_COLOURS[side]).all(-1)
+        mask = binary_dilation((label_map == LABEL_COLOURS[side]).all(-1), iterations=3)
+        other_mask = binary_dilation((label_map == LABEL_COLOURS[other]).all(-1), iterations=3)
+        assert events.sum() > 100 and mask.sum() > 500
+        assert (events & mask).sum() / events.sum() > 0.95
+        assert (events & other_mask).sum() / events.sum() < 0.2
     gif = main([str(out / "test-00000.h5"), "--out", str(tmp_path / "p.gif"), "--frames", "3"])
     with Image.open(gif) as im:
         assert im.n_frames == 3
+    with pytest.raises(ValueError, match=r"--time must lie in \[0, 0\.02\] s"):
+        main([str(out / "train-00000.h5"), "--out", str(tmp_path / "q.png"), "--time", "0.5"])
+    with pytest.raises(ValueError, match=r"--sequence must be in 0\.\.0"):
+        main([str(out / "train-00000.h5"), "--out", str(tmp_path / "q.png"), "--sequence", "3"])
 
 
 def test_cli_subprocess_end_to_end(tmp_path) -> None:

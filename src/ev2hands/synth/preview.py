@@ -92,6 +92,8 @@ def preview_frame(
     if not 0 <= sequence < num:
         raise ValueError(f"--sequence must be in 0..{num - 1}, got {sequence}")
     duration = int(seqs["duration_us"][sequence])
+    if t_s is not None and not 0.0 <= t_s <= duration * 1e-6:
+        raise ValueError(f"--time must lie in [0, {duration * 1e-6:g}] s for sequence {sequence}, got {t_s}")
     t_local = duration // 2 if t_s is None else round(t_s * 1e6)
     render, camera = render_at(path, sequence, t_local)
     t_abs = int(seqs["t_start_us"][sequence]) + t_local
