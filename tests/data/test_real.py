@@ -13,7 +13,7 @@ from ev2hands.data.datamodules import RealEventsDataModule
 from ev2hands.data.real import RealEventsDataset, parse_recording_name
 from ev2hands.data.targets import nearest_frame
 from ev2hands.events.augment import EventAugmentation
-from ev2hands.events.readers import read_ev2hands_r
+from ev2hands.events.readers import EventReaderWarning, read_ev2hands_r
 
 from .conftest import HEIGHT, K_REAL, WIDTH, make_real_pickle
 
@@ -177,9 +177,11 @@ def test_aedat4_events_are_undistorted_with_the_gt_dist(tmp_path: Path) -> None:
     dist = np.array([-0.3, 0.1, 0.0, 0.0, 0.0])
     np.savez(tmp_path / "subject_2.npz", t_us=t0 + np.arange(5) * 10_000, joints=joints, K=K_REAL, dist=dist)
     raw = RealEventsDataset([tmp_path / "subject_2.aedat4"], undistort=False, min_events=256).recording(0)
-    und = RealEventsDataset([tmp_path / "subject_2.aedat4"], undistort=True, min_events=256).recording(0)
+    with pytest.warns(EventReaderWarning, match="moved .* outside the sensor") as record:
+        und = RealEventsDataset([tmp_path / "subject_2.aedat4"], undistort=True, min_events=256).recording(0)
     np.testing.assert_array_equal(raw.stream.x, x)
-    assert len(und.stream) <= n and not np.array_equal(und.stream.x[:100], raw.stream.x[:100])
+    assert len(und.stream) < n and not np.array_equal(und.stream.x[:100], raw.stream.x[:100])
+    assert f"moved {n - len(und.stream)} event(s)" in str(record[0].message)
     np.testing.assert_array_equal(und.dist, dist)
 
 

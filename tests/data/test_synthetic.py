@@ -373,3 +373,11 @@ def test_augmentation_draws_are_independent_of_the_resampling_stream(tiny_datase
     assert not np.allclose(drawn[0], resampling)  # the two streams share no draws
     ds[(3, 6)]
     np.testing.assert_array_equal(drawn[1], drawn[0])  # still seeded by (seed, epoch, index)
+
+
+def test_indexing_several_shards_shows_a_progress_bar(tiny_dataset: Path, capsys) -> None:
+    assert len(json.loads((tiny_dataset / "manifest.json").read_text())["splits"]["train"]) == 2
+    SyntheticEventsDataset(tiny_dataset, "train")
+    assert "indexing train windows" in capsys.readouterr().err
+    SyntheticEventsDataset(tiny_dataset, "train", show_progress=False)
+    assert "indexing" not in capsys.readouterr().err

@@ -12,7 +12,14 @@ from ev2hands.events.stream import EventStream
 from .encode import augment_window, jittered_window_us
 from .windows import WindowIndex, item_seed
 
-__all__ = ["WindowDataset", "recut_start"]
+__all__ = ["WindowDataset", "progress", "recut_start"]
+
+
+def progress(items: list, desc: str, unit: str, enabled: bool = True) -> Any:
+    """``items`` wrapped in a tqdm bar (stderr) when ``enabled`` and there is more than one item."""
+    from tqdm.auto import tqdm
+
+    return tqdm(items, desc=desc, unit=unit, disable=not enabled or len(items) < 2, leave=False)
 
 
 def recut_start(t: Any, seq_start: int, start: int, end: int, t_from: int, min_events: int | None) -> int:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,9 +21,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from ev2hands.events.readers import EventReaderWarning
 from ev2hands.events.stream import EventStream
 
-from .base import WindowDataset
+from .base import WindowDataset, progress
 from .encode import check_representation, encode_window
 from .synthetic import Augment
 from .targets import hands_present, nearest_frame, project_joints
@@ -141,7 +143,15 @@ def _load_aedat4_recording(path: Path, undistort: bool) -> _Loaded:
         joints = np.where(present[..., None, None], joints, np.nan).astype(np.float32)
     stream = read_events(path)
     if undistort and dist.size and np.any(dist != 0):
-        stream, _ = undistort_events(stream, K, dist)
+        stream, kept = undistort_events(stream, K, dist)
+        dropped = int(np.count_nonzero(~kept))
+        if dropped:
+            warnings.warn(
+                f"{path}: undistortion with {gt_path.name}'s 'dist' moved {dropped} event(s) outside the "
+                "sensor; they were dropped",
+                EventReaderWarning,
+                stacklevel=3,
+            )
     return stream, frame_t, joints, K, dist
 
 
@@ -178,6 +188,8 @@ class RealEventsDataset(WindowDataset):
     ``num_unmatched_windows``.
     2D targets come from the recording's own ``K``. No MANO parameters and no segmentation labels.
 
+    ``show_progress`` shows a progress bar (stderr) while several recordings load.
+
     ``__getitem__`` is a pure function of ``(index, seed)`` (and the epoch when ``train=True``). Recordings
     are held in memory (shared with forked workers); they are left out of the pickled state and reloaded on
     first use in a spawned worker.
@@ -198,6 +210,7 @@ class RealEventsDataset(WindowDataset):
         train: bool = False,
         max_frame_offset_us: float | None = None,
         lnes_window_us: int = 100_000,
+        show_progress: bool = True,
     ) -> None:
         check_representation(representation)
         self.paths = [Path(p) for p in recordings]
@@ -220,7 +233,7 @@ class RealEventsDataset(WindowDataset):
         self.num_unmatched_windows = 0
         self.names: list[str] = []
         self.subjects: list[int | None] = []
-        for number, path in enumerate(self.paths):
+        for number, path in enumerate(progress(self.paths, "loading recordings", "file", show_progress)):
             rec = load_recording(path, undistort=self.undistort)
             self._recordings[number] = rec
             self.names.append(rec.name)

@@ -15,7 +15,7 @@ import torch
 
 from ev2hands.events.stream import EventStream
 
-from .base import WindowDataset
+from .base import WindowDataset, progress
 from .encode import check_representation, encode_window
 from .targets import project_joints, zero_missing_hands
 from .windows import WindowIndex, sequence_windows
@@ -103,6 +103,7 @@ class SyntheticEventsDataset(WindowDataset):
         num_points, counts: ``M`` and the EC count channels (``"raw"`` or ``"normalized"``).
         label_rule: EC per-point labels: ``"unanimous"`` (a pixel whose events disagree → class 3) or
             ``"majority"`` (more than half of the pixel's events, else 3).
+        show_progress: a progress bar (stderr) while the shards are indexed (reads every ``events/t``).
         augment: an ``EventAugmentation`` (or a callable ``augment(stream, rng) -> stream``) applied to the
             raw events when ``train=True``; its ``window_scale_range`` re-cuts time windows as
             ``[t_end - w', t_end)`` (looking back at most the window's own number of events).
@@ -128,6 +129,7 @@ class SyntheticEventsDataset(WindowDataset):
         count_stride: int | None = None,
         lnes_window_us: int = 100_000,
         label_rule: str = "unanimous",
+        show_progress: bool = True,
     ) -> None:
         check_representation(representation)
         self.root = Path(root)
@@ -159,7 +161,9 @@ class SyntheticEventsDataset(WindowDataset):
         self.num_pca_comps = int(self.manifest.get("hand_model", {}).get("num_pca_comps", 0)) or None
         self.shards: list[_ShardInfo] = []
         parts: list[WindowIndex] = []
-        for number, name in enumerate(files):
+        for number, name in enumerate(
+            progress(files, f"indexing {split} windows", "shard", show_progress)
+        ):
             info, part = self._index_shard(
                 number, name, window, window_us, stride_us, min_events, count, count_stride
             )
