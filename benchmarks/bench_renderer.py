@@ -14,7 +14,7 @@ import numpy as np
 import trimesh
 
 from ev2hands.synth.camera import PinholeCamera
-from ev2hands.synth.raster import face_values, interpolate, merge_meshes, rasterize
+from ev2hands.synth.raster import empty_fragments, face_values, interpolate, merge_meshes, rasterize
 
 GOAL_FPS = 500.0
 
@@ -65,6 +65,7 @@ def _hand_meshes() -> tuple[list[tuple[np.ndarray, np.ndarray]], str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--frames", type=int, default=400)
+    parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats; best is reported")
     args = parser.parse_args()
     camera = PinholeCamera.davis346()
     hands, hand_source = _hand_meshes()
@@ -78,33 +79,40 @@ def main() -> None:
     offsets = np.cumsum(rng.normal(0.0, 5e-4, (args.frames, 1, 3)), axis=0)  # small motion per frame
     frames = [verts + off for off in offsets]
 
-    def run(label: str, fn) -> tuple[str, float]:  # type: ignore[no-untyped-def]
-        fn(frames[0])
-        start = time.perf_counter()
-        for frame in frames:
-            fn(frame)
-        elapsed = time.perf_counter() - start
-        return label, args.frames / elapsed
-
-    cases = [
-        run("rasterize (both sides)", lambda v: rasterize(v, faces, camera)),
-        run("rasterize (cull back faces)", lambda v: rasterize(v, faces, camera, cull_backfaces=True)),
-        run(
-            "rasterize + label map + 3-ch interpolate",
-            lambda v: (lambda fr: (face_values(fr, labels_per_face), interpolate(fr, faces, normals)))(
-                rasterize(v, faces, camera)
-            ),
-        ),
-    ]
+    reuse = empty_fragments(camera)
+    cases = {
+        "rasterize (both sides)": lambda v: rasterize(v, faces, camera),
+        "rasterize (both sides, reused out=)": lambda v: rasterize(v, faces, camera, out=reuse),
+        "rasterize (cull back faces)": lambda v: rasterize(v, faces, camera, cull_backfaces=True),
+        "rasterize + label map + 3-ch interpolate": lambda v: (
+            lambda fr: (face_values(fr, labels_per_face), interpolate(fr, faces, normals))
+        )(rasterize(v, faces, camera)),
+    }
+    # interleaved repeats, best of each: load on a shared machine then biases all cases alike
+    best = dict.fromkeys(cases, 0.0)
+    best_cpu = dict.fromkeys(cases, 0.0)
+    for _ in range(args.repeats):
+        for label, fn in cases.items():
+            fn(frames[0])
+            start, start_cpu = time.perf_counter(), time.thread_time()
+            for frame in frames:
+                fn(frame)
+            best[label] = max(best[label], args.frames / (time.perf_counter() - start))
+            best_cpu[label] = max(best_cpu[label], args.frames / (time.thread_time() - start_cpu))
     coverage = rasterize(frames[0], faces, camera).mask.mean()
     print(f"CPU: {_cpu_model()} | numba kernels single-threaded | os.cpu_count()={os.cpu_count()}")
     print(
         f"scene: {hand_source}; + 2 forearm cylinders (36 sections); {len(faces)} faces; "
-        f"{camera.width}x{camera.height}; coverage {coverage:.1%}; {args.frames} frames"
+        f"{camera.width}x{camera.height}; coverage {coverage:.1%}; {args.frames} frames, best of "
+        f"{args.repeats} interleaved runs"
     )
-    print(f"{'what':45s} {'frames/s':>10s} {'ms/frame':>9s} {'vs goal 500 fps':>16s}")
-    for label, fps in cases:
-        print(f"{label:45s} {fps:10.0f} {1e3 / fps:9.3f} {fps / GOAL_FPS:15.2f}x")
+    print("frames/s: wall clock; cpu frames/s: this thread's CPU time (less sensitive to a loaded machine)")
+    head = f"{'what':45s} {'frames/s':>9s} {'ms/frame':>9s} {'vs goal':>8s}"
+    print(f"{head} {'cpu frames/s':>13s} {'vs goal':>8s}")
+    for label, fps in best.items():
+        cpu = best_cpu[label]
+        wall = f"{label:45s} {fps:9.0f} {1e3 / fps:9.3f} {fps / GOAL_FPS:7.2f}x"
+        print(f"{wall} {cpu:13.0f} {cpu / GOAL_FPS:7.2f}x")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from ev2hands.synth.camera import PinholeCamera
-from ev2hands.synth.raster import face_values, interpolate, merge_meshes, rasterize
+from ev2hands.synth.raster import empty_fragments, face_values, interpolate, merge_meshes, rasterize
 
 SMALL_CAMERA = PinholeCamera.from_vfov(160, 120, 30.0)
 
@@ -174,3 +174,65 @@ def test_invalid_inputs_raise() -> None:
     frags = rasterize(verts, faces, SMALL_CAMERA)
     with pytest.raises(ValueError, match="vertex_attributes"):
         interpolate(frags, faces, np.zeros((3, 2)))
+
+
+def _brute_force_face_id(verts: np.ndarray, faces: np.ndarray, camera: PinholeCamera) -> np.ndarray:
+    """Z-buffer by evaluating every triangle's edge functions at every pixel centre (numpy, no clipping)."""
+    cols, rows = np.meshgrid(np.arange(camera.width) + 0.5, np.arange(camera.height) + 0.5)
+    inv_depth = np.zeros((camera.height, camera.width))
+    face_id = np.full((camera.height, camera.width), -1, dtype=np.int32)
+    w = 1.0 / verts[:, 2]
+    u = camera.fx * verts[:, 0] * w + camera.cx
+    v = camera.fy * verts[:, 1] * w + camera.cy
+    for f, (i0, i1, i2) in enumerate(faces):
+        (u0, u1, u2), (v0, v1, v2), (w0, w1, w2) = u[[i0, i1, i2]], v[[i0, i1, i2]], w[[i0, i1, i2]]
+        area = (u1 - u0) * (v2 - v0) - (u2 - u0) * (v1 - v0)
+        if area == 0.0:
+            continue
+        inv_area = 1.0 / area
+        l0 = (v1 - v2) * inv_area * cols + ((u2 - u1) * inv_area * rows + (u1 * v2 - u2 * v1) * inv_area)
+        l1 = (v2 - v0) * inv_area * cols + ((u0 - u2) * inv_area * rows + (u2 * v0 - u0 * v2) * inv_area)
+        l2 = (v0 - v1) * inv_area * cols + ((u1 - u0) * inv_area * rows + (u0 * v1 - u1 * v0) * inv_area)
+        inv_z = l0 * w0 + l1 * w1 + l2 * w2
+        win = (l0 >= 0) & (l1 >= 0) & (l2 >= 0) & (inv_z > inv_depth)
+        inv_depth[win] = inv_z[win]
+        face_id[win] = f
+    return face_id
+
+
+def test_span_scan_loses_no_pixel_of_thin_long_and_flat_triangles() -> None:
+    # slivers, long diagonals, nearly horizontal/vertical edges and big triangles, all in front of the camera
+    rng = np.random.default_rng(3)
+    camera = PinholeCamera.from_vfov(90, 70, 40.0)
+    tris = []
+    for _ in range(150):
+        kind = rng.integers(0, 3)
+        centre = rng.uniform([-0.2, -0.15, 0.4], [0.2, 0.15, 0.8])
+        if kind == 0:  # long thin sliver in a random direction
+            direction = rng.normal(size=3) * [1, 1, 0.1]
+            tri = centre + np.array([-direction, direction, direction + rng.normal(0, 0.002, 3)]) * 0.1
+        elif kind == 1:  # one nearly horizontal edge
+            tri = centre + np.array([[-0.1, 0.0, 0.0], [0.1, 1e-9, 0.0], rng.normal(0, 0.05, 3)])
+        else:
+            tri = centre + rng.normal(0, 0.05, (3, 3))
+        tris.append(tri)
+    verts = np.concatenate(tris)
+    faces = np.arange(len(verts)).reshape(-1, 3)
+    frags = rasterize(verts, faces, camera)
+    expected = _brute_force_face_id(verts, faces, camera)
+    assert (expected >= 0).mean() > 0.3
+    np.testing.assert_array_equal(frags.face_id, expected)
+
+
+def test_reused_output_buffers_equal_fresh_results() -> None:
+    verts, faces = _two_overlapping()
+    buffer = empty_fragments(SMALL_CAMERA)
+    for shift, cull in ((0.0, False), (0.03, True), (5.0, False), (-0.02, False)):  # 5 m: nothing visible
+        moved = verts + np.array([shift, 0.0, 0.0])
+        fresh = rasterize(moved, faces, SMALL_CAMERA, cull_backfaces=cull)
+        reused = rasterize(moved, faces, SMALL_CAMERA, cull_backfaces=cull, out=buffer)
+        assert reused is buffer
+        for name in ("depth", "face_id", "bary", "front_facing"):
+            assert getattr(reused, name).tobytes() == getattr(fresh, name).tobytes(), name
+    with pytest.raises(ValueError, match=r"out\.depth"):
+        rasterize(verts, faces, SMALL_CAMERA, out=empty_fragments(PinholeCamera.from_vfov(80, 60, 30.0)))

@@ -27,10 +27,21 @@ from numba import njit
 
 from ev2hands.synth.camera import PinholeCamera
 
-__all__ = ["DEFAULT_NEAR", "Fragments", "face_values", "interpolate", "merge_meshes", "rasterize"]
+__all__ = [
+    "DEFAULT_NEAR",
+    "Fragments",
+    "empty_fragments",
+    "face_values",
+    "interpolate",
+    "merge_meshes",
+    "rasterize",
+]
 
 DEFAULT_NEAR = 1e-3
 """Near clipping plane in metres."""
+
+_SPAN_MIN_WIDTH = 16
+"""Triangles whose bounding box is at least this many columns wide are scanned per row span only."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,34 +67,22 @@ class Fragments:
 
 
 @njit(cache=True, inline="always")
-def _raster_subtriangle(
-    x0: float,
-    y0: float,
-    z0: float,
-    x1: float,
-    y1: float,
-    z1: float,
-    x2: float,
-    y2: float,
-    z2: float,
+def _raster_projected(
+    u0: float,
+    v0: float,
+    w0: float,
+    u1: float,
+    v1: float,
+    w1: float,
+    u2: float,
+    v2: float,
+    w2: float,
     face: int,
-    fx: float,
-    fy: float,
-    cx: float,
-    cy: float,
     inv_depth: np.ndarray,
     face_id: np.ndarray,
 ) -> None:
+    """Z-buffer one projected triangle (pixel coords ``u, v``, ``w = 1/z``); scans each row's span only."""
     height, width = inv_depth.shape
-    w0 = 1.0 / z0
-    w1 = 1.0 / z1
-    w2 = 1.0 / z2
-    u0 = fx * x0 * w0 + cx
-    v0 = fy * y0 * w0 + cy
-    u1 = fx * x1 * w1 + cx
-    v1 = fy * y1 * w1 + cy
-    u2 = fx * x2 * w2 + cx
-    v2 = fy * y2 * w2 + cy
     area = (u1 - u0) * (v2 - v0) - (u2 - u0) * (v1 - v0)
     if area == 0.0 or not math.isfinite(area):
         return
@@ -105,12 +104,54 @@ def _raster_subtriangle(
     a2 = (v0 - v1) * inv_area
     b2 = (u1 - u0) * inv_area
     c2 = (u0 * v1 - u1 * v0) * inv_area
+    # Per row, the u-interval where every e_k >= 0 is bounded by u = p_k + q_k * v (edges with a_k != 0);
+    # a one-pixel margin absorbs its rounding, the exact per-pixel test below decides.
+    # (nearly horizontal edges, |q_k| > 1e6, are left to the exact test: their p_k + q_k v loses precision)
+    narrow = col_hi - col_lo < _SPAN_MIN_WIDTH
+    p0 = q0 = p1 = q1 = p2 = q2 = 0.0
+    side0 = side1 = side2 = 0
+    if not narrow:
+        if a0 != 0.0:
+            q0 = -b0 / a0
+            p0 = -c0 / a0
+            side0 = (1 if a0 > 0.0 else -1) if abs(q0) <= 1e6 and math.isfinite(p0) else 0
+        if a1 != 0.0:
+            q1 = -b1 / a1
+            p1 = -c1 / a1
+            side1 = (1 if a1 > 0.0 else -1) if abs(q1) <= 1e6 and math.isfinite(p1) else 0
+        if a2 != 0.0:
+            q2 = -b2 / a2
+            p2 = -c2 / a2
+            side2 = (1 if a2 > 0.0 else -1) if abs(q2) <= 1e6 and math.isfinite(p2) else 0
+    span_lo = float(col_lo)
+    span_hi = float(col_hi + 1)
     for row in range(row_lo, row_hi + 1):
         v = row + 0.5
         r0 = b0 * v + c0
         r1 = b1 * v + c1
         r2 = b2 * v + c2
-        for col in range(col_lo, col_hi + 1):
+        start = col_lo
+        stop = col_hi
+        if not narrow:
+            lo = span_lo
+            hi = span_hi
+            if side0 > 0:
+                lo = max(lo, p0 + q0 * v)
+            elif side0 < 0:
+                hi = min(hi, p0 + q0 * v)
+            if side1 > 0:
+                lo = max(lo, p1 + q1 * v)
+            elif side1 < 0:
+                hi = min(hi, p1 + q1 * v)
+            if side2 > 0:
+                lo = max(lo, p2 + q2 * v)
+            elif side2 < 0:
+                hi = min(hi, p2 + q2 * v)
+            if lo > span_lo:
+                start = max(col_lo, math.ceil(min(lo, span_hi) - 0.5) - 1)
+            if hi < span_hi:
+                stop = min(col_hi, math.floor(max(hi, span_lo) - 0.5) + 1)
+        for col in range(start, stop + 1):
             u = col + 0.5
             l0 = a0 * u + r0
             l1 = a1 * u + r1
@@ -120,6 +161,44 @@ def _raster_subtriangle(
                 if inv_z > inv_depth[row, col]:
                     inv_depth[row, col] = inv_z
                     face_id[row, col] = face
+
+
+@njit(cache=True, inline="always")
+def _raster_subtriangle(
+    x0: float,
+    y0: float,
+    z0: float,
+    x1: float,
+    y1: float,
+    z1: float,
+    x2: float,
+    y2: float,
+    z2: float,
+    face: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    inv_depth: np.ndarray,
+    face_id: np.ndarray,
+) -> None:
+    w0 = 1.0 / z0
+    w1 = 1.0 / z1
+    w2 = 1.0 / z2
+    _raster_projected(
+        fx * x0 * w0 + cx,
+        fy * y0 * w0 + cy,
+        w0,
+        fx * x1 * w1 + cx,
+        fy * y1 * w1 + cy,
+        w1,
+        fx * x2 * w2 + cx,
+        fy * y2 * w2 + cy,
+        w2,
+        face,
+        inv_depth,
+        face_id,
+    )
 
 
 @njit(cache=True)
@@ -136,6 +215,16 @@ def _rasterize_kernel(
     face_id: np.ndarray,
     face_front: np.ndarray,
 ) -> None:
+    num_verts = vertices.shape[0]
+    proj_u = np.empty(num_verts)
+    proj_v = np.empty(num_verts)
+    proj_w = np.empty(num_verts)
+    for i in range(num_verts):
+        z = vertices[i, 2]
+        w = 1.0 / z if z != 0.0 else 0.0  # only read for triangles entirely at z >= near > 0
+        proj_w[i] = w
+        proj_u[i] = fx * vertices[i, 0] * w + cx
+        proj_v[i] = fy * vertices[i, 1] * w + cy
     px = np.empty(4)
     py = np.empty(4)
     pz = np.empty(4)
@@ -172,7 +261,20 @@ def _rasterize_kernel(
         inside_b = bz >= near
         inside_c = qz >= near
         if inside_a and inside_b and inside_c:
-            _raster_subtriangle(ax, ay, az, bx, by, bz, qx, qy, qz, f, fx, fy, cx, cy, inv_depth, face_id)
+            _raster_projected(
+                proj_u[ia],
+                proj_v[ia],
+                proj_w[ia],
+                proj_u[ib],
+                proj_v[ib],
+                proj_w[ib],
+                proj_u[ic],
+                proj_v[ic],
+                proj_w[ic],
+                f,
+                inv_depth,
+                face_id,
+            )
             continue
         if not (inside_a or inside_b or inside_c):
             continue
@@ -232,36 +334,52 @@ def _resolve_kernel(
     depth: np.ndarray,
     bary: np.ndarray,
     front_facing: np.ndarray,
+    fill_empty: bool,
 ) -> None:
+    """Exact depth and barycentrics per covered pixel; with ``fill_empty`` also resets empty pixels."""
     height, width = face_id.shape
+    last = -1
+    ax = ay = az = e1x = e1y = e1z = e2x = e2y = e2z = nx = ny = nz = na = nn = 0.0
+    front = False
     for row in range(height):
         dy = (row + 0.5 - cy) / fy
         for col in range(width):
             f = face_id[row, col]
             if f < 0:
+                if fill_empty:
+                    depth[row, col] = np.inf
+                    bary[row, col, 0] = 0.0
+                    bary[row, col, 1] = 0.0
+                    bary[row, col, 2] = 0.0
+                    front_facing[row, col] = False
                 continue
+            if f != last:
+                # the face's plane, reused while neighbouring pixels show the same face
+                last = f
+                ia = faces[f, 0]
+                ib = faces[f, 1]
+                ic = faces[f, 2]
+                ax = vertices[ia, 0]
+                ay = vertices[ia, 1]
+                az = vertices[ia, 2]
+                e1x = vertices[ib, 0] - ax
+                e1y = vertices[ib, 1] - ay
+                e1z = vertices[ib, 2] - az
+                e2x = vertices[ic, 0] - ax
+                e2y = vertices[ic, 1] - ay
+                e2z = vertices[ic, 2] - az
+                nx = e1y * e2z - e1z * e2y
+                ny = e1z * e2x - e1x * e2z
+                nz = e1x * e2y - e1y * e2x
+                na = nx * ax + ny * ay + nz * az
+                nn = nx * nx + ny * ny + nz * nz
+                front = face_front[f]
             dx = (col + 0.5 - cx) / fx
-            ia = faces[f, 0]
-            ib = faces[f, 1]
-            ic = faces[f, 2]
-            ax = vertices[ia, 0]
-            ay = vertices[ia, 1]
-            az = vertices[ia, 2]
-            e1x = vertices[ib, 0] - ax
-            e1y = vertices[ib, 1] - ay
-            e1z = vertices[ib, 2] - az
-            e2x = vertices[ic, 0] - ax
-            e2y = vertices[ic, 1] - ay
-            e2z = vertices[ic, 2] - az
-            nx = e1y * e2z - e1z * e2y
-            ny = e1z * e2x - e1x * e2z
-            nz = e1x * e2y - e1y * e2x
             # ray p = s * (dx, dy, 1) meets the plane n . (p - a) = 0 at s = (n . a) / (n . d); z = s.
-            s = (nx * ax + ny * ay + nz * az) / (nx * dx + ny * dy + nz)
+            s = na / (nx * dx + ny * dy + nz)
             rx = s * dx - ax
             ry = s * dy - ay
             rz = s - az
-            nn = nx * nx + ny * ny + nz * nz
             # lambda_b = n . (r x e2) / |n|^2, lambda_c = n . (e1 x r) / |n|^2
             lb = (nx * (ry * e2z - rz * e2y) + ny * (rz * e2x - rx * e2z) + nz * (rx * e2y - ry * e2x)) / nn
             lc = (nx * (e1y * rz - e1z * ry) + ny * (e1z * rx - e1x * rz) + nz * (e1x * ry - e1y * rx)) / nn
@@ -269,7 +387,7 @@ def _resolve_kernel(
             bary[row, col, 0] = 1.0 - lb - lc
             bary[row, col, 1] = lb
             bary[row, col, 2] = lc
-            front_facing[row, col] = face_front[f]
+            front_facing[row, col] = front
 
 
 def _check_mesh(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -295,6 +413,7 @@ def rasterize(
     camera: PinholeCamera,
     cull_backfaces: bool = False,
     near: float = DEFAULT_NEAR,
+    out: Fragments | None = None,
 ) -> Fragments:
     """Rasterize a triangle mesh given in the camera frame.
 
@@ -304,6 +423,8 @@ def rasterize(
         camera: the pinhole camera (image size and intrinsics).
         cull_backfaces: drop faces whose back side faces the camera.
         near: near clipping plane in metres (> 0).
+        out: optional :class:`Fragments` (from :func:`empty_fragments`) whose arrays are overwritten and
+            returned, to avoid per-call allocations when rendering many frames.
 
     Returns:
         :class:`Fragments` with depth, face id, barycentrics and front/back side per pixel.
@@ -317,16 +438,66 @@ def rasterize(
     if not np.all(np.isfinite(verts)):
         raise ValueError("rasterize: 'vertices_cam' contains NaN or inf")
     height, width = camera.height, camera.width
-    inv_depth = np.zeros((height, width))
-    face_id = np.full((height, width), -1, dtype=np.int32)
     face_front = np.zeros(len(tris), dtype=np.bool_)
     fx, fy, cx, cy = camera.fx, camera.fy, camera.cx, camera.cy
-    _rasterize_kernel(verts, tris, fx, fy, cx, cy, near, bool(cull_backfaces), inv_depth, face_id, face_front)
-    depth = np.full((height, width), np.inf)
-    bary = np.zeros((height, width, 3))
-    front_facing = np.zeros((height, width), dtype=np.bool_)
-    _resolve_kernel(verts, tris, fx, fy, cx, cy, face_id, face_front, depth, bary, front_facing)
-    return Fragments(depth=depth, face_id=face_id, bary=bary, front_facing=front_facing)
+    if out is None:
+        inv_depth = np.zeros((height, width))
+        face_id = np.full((height, width), -1, dtype=np.int32)
+        _rasterize_kernel(
+            verts, tris, fx, fy, cx, cy, near, bool(cull_backfaces), inv_depth, face_id, face_front
+        )
+        depth = np.full((height, width), np.inf)
+        bary = np.zeros((height, width, 3))
+        front_facing = np.zeros((height, width), dtype=np.bool_)
+        _resolve_kernel(verts, tris, fx, fy, cx, cy, face_id, face_front, depth, bary, front_facing, False)
+        return Fragments(depth=depth, face_id=face_id, bary=bary, front_facing=front_facing)
+    _check_out(out, height, width)
+    out.depth.fill(0.0)  # holds 1/z while rasterizing
+    out.face_id.fill(-1)
+    _rasterize_kernel(
+        verts, tris, fx, fy, cx, cy, near, bool(cull_backfaces), out.depth, out.face_id, face_front
+    )
+    _resolve_kernel(
+        verts, tris, fx, fy, cx, cy, out.face_id, face_front, out.depth, out.bary, out.front_facing, True
+    )
+    return out
+
+
+def empty_fragments(camera: PinholeCamera) -> Fragments:
+    """Empty :class:`Fragments` for ``camera``, e.g. to reuse across frames with ``rasterize(..., out=)``."""
+    height, width = camera.height, camera.width
+    return Fragments(
+        depth=np.full((height, width), np.inf),
+        face_id=np.full((height, width), -1, dtype=np.int32),
+        bary=np.zeros((height, width, 3)),
+        front_facing=np.zeros((height, width), dtype=np.bool_),
+    )
+
+
+def _check_out(out: Fragments, height: int, width: int) -> None:
+    if not isinstance(out, Fragments):
+        raise ValueError(
+            f"rasterize: 'out' must be Fragments (see empty_fragments), got {type(out).__name__}"
+        )
+    expected = (
+        ("depth", (height, width), np.float64),
+        ("face_id", (height, width), np.int32),
+        ("bary", (height, width, 3), np.float64),
+        ("front_facing", (height, width), np.bool_),
+    )
+    for name, shape, dtype in expected:
+        arr = getattr(out, name)
+        if (
+            not isinstance(arr, np.ndarray)
+            or arr.shape != shape
+            or arr.dtype != dtype
+            or not arr.flags.c_contiguous
+            or not arr.flags.writeable
+        ):
+            raise ValueError(
+                f"rasterize: 'out.{name}' must be a writeable C-contiguous {np.dtype(dtype).name} array "
+                f"of shape {shape}, got {getattr(arr, 'dtype', None)} {getattr(arr, 'shape', None)}"
+            )
 
 
 @njit(cache=True)
