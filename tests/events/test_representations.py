@@ -164,6 +164,11 @@ def test_event_cloud_bad_input():
         event_cloud(x, y[:5], t, p, W, H)
     with pytest.raises(ValueError, match="window bounds"):
         event_clouds(x, y, t, p, np.array([0]), np.array([101]), W, H)
+    # integer-valued floats (np.loadtxt output) are accepted; fractional coordinates are not
+    as_float = [a.astype(np.float64) for a in (x, y, t, p)]
+    np.testing.assert_array_equal(event_cloud(*as_float, W, H), event_cloud(x, y, t, p, W, H))
+    with pytest.raises(ValueError, match="'x' must hold integers"):
+        event_cloud(x + 0.5, y, t, p, W, H)
 
 
 def test_raw_points_sampling():

@@ -74,8 +74,10 @@ def _check_events(
     for name, arr in arrays.items():
         if arr.ndim != 1 or len(arr) != n:
             raise ValueError(f"'{name}' must be 1-D with {n} entries like 't', got shape {arr.shape}")
+        if arr.dtype.kind == "f" and np.all(np.isfinite(arr)) and np.array_equal(arr, np.round(arr)):
+            arrays[name] = arr = arr.astype(np.int64)  # integer-valued floats (e.g. from np.loadtxt)
         if arr.dtype.kind not in "iub":
-            raise ValueError(f"'{name}' must hold integers, got dtype {arr.dtype}")
+            raise ValueError(f"'{name}' must hold integers (or integer-valued floats), got dtype {arr.dtype}")
     if n:
         for name, bound in (("x", width), ("y", height)):
             arr = arrays[name]
