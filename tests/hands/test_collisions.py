@@ -65,6 +65,25 @@ def test_spike_through_tetrahedron_known_faces():
     assert _pairs([TET_VERTICES, spike_high], [TET_FACES, spike_face]) == {(0, 4), (3, 4)}
 
 
+def test_interpenetrating_tetrahedra_known_faces():
+    # B: apex up, base triangle at z = -0.5 below A. Faces 4, 5, 6 are B's sides, 7 its base.
+    base = np.array([[0.1, 0.1, -0.5], [0.4, 0.1, -0.5], [0.1, 0.4, -0.5]])
+    faces_b = np.array([[0, 1, 3], [1, 2, 3], [2, 0, 3], [0, 2, 1]])
+    sides = {4, 5, 6}
+    # Apex at z = 0.1 inside A: each side crosses A's base (face 0) and nothing else; B's base is below A.
+    shallow = np.concatenate([base, [[0.2, 0.2, 0.1]]])
+    assert _pairs([TET_VERTICES, shallow], [TET_FACES, faces_b]) == {(0, s) for s in sides}
+    # Apex at (0.4, 0.4, 0.5): x + y + z = 1.3, so every side also crosses the slanted face (3).
+    deep = np.concatenate([base, [[0.4, 0.4, 0.5]]])
+    assert _pairs([TET_VERTICES, deep], [TET_FACES, faces_b]) == {(f, s) for f in (0, 3) for s in sides}
+    # Apex exactly on A's base: touching only.
+    on_face = np.concatenate([base, [[0.2, 0.2, 0.0]]])
+    assert _pairs([TET_VERTICES, on_face], [TET_FACES, faces_b]) == set()
+    assert _pairs([TET_VERTICES, on_face], [TET_FACES, faces_b], touching_counts_as_collision=True) == {
+        (0, s) for s in sides
+    }
+
+
 def test_touching_tetrahedra_semantics():
     mirrored = TET_VERTICES * [1, 1, -1]
     mirrored_faces = TET_FACES[:, ::-1].copy()
@@ -321,3 +340,17 @@ def test_grid_handles_mixed_triangle_sizes_far_from_origin():
     assert pairs.shape[0] > 20 and bool((pairs[:, 1] == len(sphere.faces)).all())
     assert torch.equal(pairs, find_collisions_bruteforce(fused, faces)[0])
     assert torch.equal(pairs, find_collisions(fused, faces, broad_phase="sweep")[0])
+
+
+def test_grid_copes_with_meshes_far_apart_on_every_axis():
+    """Three spheres, one 10^5 m away on x, y and z: the grid's cell count must not overflow int64."""
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=0.05)
+    base = np.asarray(sphere.vertices)
+    parts = [base, _shift(base, 0.06, 0.0, 0.0), base + 1e5]
+    fused, faces = fuse_meshes([torch.as_tensor(v)[None] for v in parts], [sphere.faces] * 3)
+    pairs = find_collisions(fused, faces)[0]
+    num_faces = len(sphere.faces)
+    assert pairs.shape[0] > 20 and bool((pairs < 2 * num_faces).all())
+    assert torch.equal(pairs, find_collisions(fused, faces, broad_phase="sweep")[0])
+    near, _ = fuse_meshes([torch.as_tensor(v)[None] for v in parts[:2]], [sphere.faces] * 2)
+    assert torch.equal(pairs, find_collisions(near, faces[: 2 * num_faces])[0])

@@ -107,15 +107,13 @@ def _share_vertex(faces: np.ndarray, i: int, j: int) -> bool:
     return False
 
 
-@njit(cache=True, nogil=True)
-def collide_mesh(vertices: np.ndarray, faces: np.ndarray, touching_collides: bool) -> np.ndarray:
-    """All intersecting face pairs of one mesh: `(K,2)` int64, `i < j`, sorted, shared-vertex pairs excluded.
-
-    Broad phase: sort-and-sweep of the triangle AABBs along the axis of largest centroid spread.
-    """
+@njit(cache=True)
+def _face_aabbs(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle AABBs `lo, hi (F,3)`, padded by `1e-9 × max |coordinate|` so touching boxes overlap."""
     num_faces = faces.shape[0]
     lo = np.empty((num_faces, 3))
     hi = np.empty((num_faces, 3))
+    scene = 0.0
     for f in range(num_faces):
         for c in range(3):
             a = vertices[faces[f, 0], c]
@@ -123,8 +121,45 @@ def collide_mesh(vertices: np.ndarray, faces: np.ndarray, touching_collides: boo
             d = vertices[faces[f, 2], c]
             lo[f, c] = min(a, min(b, d))
             hi[f, c] = max(a, max(b, d))
+            scene = max(scene, abs(lo[f, c]), abs(hi[f, c]))
+    pad = 1e-9 * scene
+    for f in range(num_faces):
+        for c in range(3):
+            lo[f, c] -= pad
+            hi[f, c] += pad
+    return lo, hi
+
+
+@njit(cache=True)
+def _append_pair(out: np.ndarray, count: int, fa: int, fb: int) -> np.ndarray:
+    """Write `(min, max)` of the pair at row `count`, doubling `out (capacity,2)` when full."""
+    if count == out.shape[0]:
+        grown = np.empty((2 * out.shape[0], 2), dtype=np.int64)
+        grown[:count] = out[:count]
+        out = grown
+    out[count, 0] = min(fa, fb)
+    out[count, 1] = max(fa, fb)
+    return out
+
+
+@njit(cache=True)
+def _sorted_pairs(out: np.ndarray, count: int, num_faces: int) -> np.ndarray:
+    """The first `count` rows of `out`, sorted by `(i, j)`."""
+    result = out[:count]
+    keys = result[:, 0] * num_faces + result[:, 1]
+    return result[np.argsort(keys)].copy()
+
+
+@njit(cache=True, nogil=True)
+def collide_mesh(vertices: np.ndarray, faces: np.ndarray, touching_collides: bool) -> np.ndarray:
+    """All intersecting face pairs of one mesh: `(K,2)` int64, `i < j`, sorted, shared-vertex pairs excluded.
+
+    Broad phase: sort-and-sweep of the triangle AABBs along the axis of largest centroid spread.
+    """
+    num_faces = faces.shape[0]
     if num_faces == 0:
         return np.empty((0, 2), dtype=np.int64)
+    lo, hi = _face_aabbs(vertices, faces)
     best_axis = 0
     best_spread = -1.0
     for c in range(3):
@@ -139,11 +174,6 @@ def collide_mesh(vertices: np.ndarray, faces: np.ndarray, touching_collides: boo
         if var > best_spread:
             best_spread = var
             best_axis = c
-    scene = 0.0
-    for f in range(num_faces):
-        for c in range(3):
-            scene = max(scene, abs(lo[f, c]), abs(hi[f, c]))
-    pad = 1e-9 * scene
 
     order = np.argsort(lo[:, best_axis])
     # Sorted, contiguous copies: the sweep axis first, then the two others.
@@ -157,27 +187,26 @@ def collide_mesh(vertices: np.ndarray, faces: np.ndarray, touching_collides: boo
     s_hi2 = np.empty(num_faces)
     for k in range(num_faces):
         f = order[k]
-        s_lo0[k] = lo[f, best_axis] - pad
-        s_hi0[k] = hi[f, best_axis] + pad
-        s_lo1[k] = lo[f, ax1] - pad
-        s_hi1[k] = hi[f, ax1] + pad
-        s_lo2[k] = lo[f, ax2] - pad
-        s_hi2[k] = hi[f, ax2] + pad
+        s_lo0[k] = lo[f, best_axis]
+        s_hi0[k] = hi[f, best_axis]
+        s_lo1[k] = lo[f, ax1]
+        s_hi1[k] = hi[f, ax1]
+        s_lo2[k] = lo[f, ax2]
+        s_hi2[k] = hi[f, ax2]
 
-    capacity = 1024
-    out = np.empty((capacity, 2), dtype=np.int64)
+    out = np.empty((1024, 2), dtype=np.int64)
     count = 0
     p = np.empty((3, 3))
     q = np.empty((3, 3))
     scratch = np.empty((4, 3, 3))
     for a in range(num_faces):
-        fa = order[a]
         hi0 = s_hi0[a]
         for b in range(a + 1, num_faces):
             if s_lo0[b] > hi0:
                 break
             if s_lo1[b] > s_hi1[a] or s_lo1[a] > s_hi1[b] or s_lo2[b] > s_hi2[a] or s_lo2[a] > s_hi2[b]:
                 continue
+            fa = order[a]
             fb = order[b]
             if _share_vertex(faces, fa, fb):
                 continue
@@ -187,29 +216,9 @@ def collide_mesh(vertices: np.ndarray, faces: np.ndarray, touching_collides: boo
                     q[r, c] = vertices[faces[fb, r], c]
             if not _triangles_intersect(p, q, touching_collides, scratch):
                 continue
-            if count == capacity:
-                grown = np.empty((2 * capacity, 2), dtype=np.int64)
-                grown[:count] = out[:count]
-                out = grown
-                capacity *= 2
-            out[count, 0] = min(fa, fb)
-            out[count, 1] = max(fa, fb)
+            out = _append_pair(out, count, fa, fb)
             count += 1
-    result = out[:count]
-    keys = result[:, 0] * num_faces + result[:, 1]
-    sort_idx = np.argsort(keys)
-    return result[sort_idx].copy()
-
-
-@njit(cache=True)
-def _append_pair(out: np.ndarray, count: int, fa: int, fb: int) -> np.ndarray:
-    if count == out.shape[0]:
-        grown = np.empty((2 * out.shape[0], 2), dtype=np.int64)
-        grown[:count] = out[:count]
-        out = grown
-    out[count, 0] = min(fa, fb)
-    out[count, 1] = max(fa, fb)
-    return out
+    return _sorted_pairs(out, count, num_faces)
 
 
 @njit(cache=True, nogil=True)
@@ -219,32 +228,19 @@ def collide_mesh_grid(
     """Same result as `collide_mesh`, with a uniform-grid broad phase.
 
     Each triangle AABB is binned into the cells it overlaps (cell edge = `cell_factor` × mean AABB edge,
-    at most ~8 cells per face overall); a pair is tested only in the cell that holds the minimum corner
-    of its AABB intersection, so each pair is tested once.
+    grown until the grid has at most `8 F + 64` cells); a pair is tested only in the cell that holds the
+    minimum corner of its AABB intersection, so each pair is tested once.
     """
     num_faces = faces.shape[0]
     if num_faces == 0:
         return np.empty((0, 2), dtype=np.int64)
-    lo = np.empty((num_faces, 3))
-    hi = np.empty((num_faces, 3))
-    scene = 0.0
-    for f in range(num_faces):
-        for c in range(3):
-            a = vertices[faces[f, 0], c]
-            b = vertices[faces[f, 1], c]
-            d = vertices[faces[f, 2], c]
-            lo[f, c] = min(a, min(b, d))
-            hi[f, c] = max(a, max(b, d))
-            scene = max(scene, abs(lo[f, c]), abs(hi[f, c]))
-    pad = 1e-9 * scene
+    lo, hi = _face_aabbs(vertices, faces)
     scene_lo = np.full(3, np.inf)
     scene_hi = np.full(3, -np.inf)
     mean_edge = 0.0
     for f in range(num_faces):
         edge = 0.0
         for c in range(3):
-            lo[f, c] -= pad
-            hi[f, c] += pad
             scene_lo[c] = min(scene_lo[c], lo[f, c])
             scene_hi[c] = max(scene_hi[c], hi[f, c])
             edge = max(edge, hi[f, c] - lo[f, c])
@@ -253,15 +249,15 @@ def collide_mesh_grid(
     span = scene_hi - scene_lo
     cell = max(cell_factor * mean_edge, 1e-12 * max(span[0], max(span[1], span[2])) + 1e-300)
     max_cells = 8 * num_faces + 64
-    dims = np.empty(3, dtype=np.int64)
-    while True:
-        total = 1
-        for c in range(3):
-            dims[c] = int(span[c] / cell) + 1
-            total *= dims[c]
-        if total <= max_cells:
-            break
+    # Size the grid in floating point first: far-apart meshes would overflow an int64 cell count.
+    while (np.floor(span[0] / cell) + 1.0) * (np.floor(span[1] / cell) + 1.0) \
+            * (np.floor(span[2] / cell) + 1.0) > max_cells:
         cell *= 1.25
+    dims = np.empty(3, dtype=np.int64)
+    total = 1
+    for c in range(3):
+        dims[c] = int(span[c] / cell) + 1
+        total *= dims[c]
     inv_cell = 1.0 / cell
 
     cell_lo = np.empty((num_faces, 3), dtype=np.int64)
@@ -311,6 +307,7 @@ def collide_mesh_grid(
                 if max(cell_lo[fa, 0], cell_lo[fb, 0]) != kx or max(cell_lo[fa, 1], cell_lo[fb, 1]) != ky \
                         or max(cell_lo[fa, 2], cell_lo[fb, 2]) != kz:
                     continue
+                # Narrow phase written out here, not in a helper: numba runs it ~1.7x slower as a call.
                 if _share_vertex(faces, fa, fb):
                     continue
                 for r in range(3):
@@ -321,7 +318,4 @@ def collide_mesh_grid(
                     continue
                 out = _append_pair(out, count, fa, fb)
                 count += 1
-    result = out[:count]
-    keys = result[:, 0] * num_faces + result[:, 1]
-    sort_idx = np.argsort(keys)
-    return result[sort_idx].copy()
+    return _sorted_pairs(out, count, num_faces)
