@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import pickle
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +90,76 @@ def test_cache_is_written_validated_and_reused(chumpy_mano_dir: Path, tmp_path: 
     for key in KEYS:
         np.testing.assert_array_equal(first[key], second[key])
     assert bool(second["left_shapedirs_fixed"])
+
+
+def _only_cache_file(cache: Path) -> Path:
+    files = sorted(cache.glob("mano_*.npz"))
+    assert len(files) == 1, files
+    return files[0]
+
+
+@pytest.mark.parametrize("damage", ["truncated", "empty", "garbage", "zip_header_only", "wrong_shape"])
+def test_damaged_cache_is_rebuilt_with_a_warning(chumpy_mano_dir: Path, tmp_path: Path, damage: str) -> None:
+    cache = tmp_path / "c"
+    good = load_mano_params("left", chumpy_mano_dir, cache_dir=cache)
+    path = _only_cache_file(cache)
+    intact = path.read_bytes()
+    if damage == "wrong_shape":
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        arrays["v_template"] = arrays["v_template"][:-1]
+        np.savez(path, **arrays)
+    else:
+        payload = {"truncated": intact[: len(intact) // 2], "empty": b"", "garbage": b"not a cache",
+                   "zip_header_only": b"PK\x03\x04" + bytes(64)}[damage]
+        path.write_bytes(payload)
+    with pytest.warns(UserWarning, match=r"ignoring damaged MANO cache .*mano_left_.*\.npz"):
+        rebuilt = load_mano_params("left", chumpy_mano_dir, cache_dir=cache)
+    for key in KEYS:
+        np.testing.assert_array_equal(rebuilt[key], good[key])
+    assert bool(rebuilt["left_shapedirs_fixed"])
+    assert _only_cache_file(cache) == path and path.read_bytes() == intact  # rewritten in place
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_mano_params("left", chumpy_mano_dir, cache_dir=cache)  # the rewritten cache reads cleanly
+
+
+def test_left_cache_without_fix_flag_is_rebuilt(chumpy_mano_dir: Path, tmp_path: Path) -> None:
+    cache = tmp_path / "c"
+    load_mano_params("left", chumpy_mano_dir, cache_dir=cache)
+    path = _only_cache_file(cache)
+    with np.load(path, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files if k != "left_shapedirs_fixed"}
+    np.savez(path, **arrays)
+    with pytest.warns(UserWarning, match="left_shapedirs_fixed"):
+        assert bool(load_mano_params("left", chumpy_mano_dir, cache_dir=cache)["left_shapedirs_fixed"])
+
+
+def test_edited_pickle_gets_a_new_cache_entry(tmp_path: Path) -> None:
+    models, cache = tmp_path / "models", tmp_path / "c"
+    models.mkdir()
+    write_standin_pickle(models, "right")
+    first = load_mano_params("right", models, cache_dir=cache)
+    old_cache = _only_cache_file(cache)
+    edited = standin_params("right")
+    edited["v_template"] = edited["v_template"] + 0.01
+    (models / "MANO_RIGHT.pkl").write_bytes(pickle.dumps(edited, protocol=2))
+    second = load_mano_params("right", models, cache_dir=cache)
+    np.testing.assert_allclose(second["v_template"], first["v_template"] + 0.01)  # not the stale cache
+    assert len(list(cache.glob("mano_right_*.npz"))) == 2 and old_cache.is_file()
+    # Adding MANO_RIGHT.pkl next to a lone left file changes the left key too (the fix can now be checked).
+    lone = tmp_path / "lone"
+    lone.mkdir()
+    write_standin_pickle(lone, "left")
+    with pytest.warns(UserWarning, match="MANO_RIGHT.pkl not found"):
+        assert not bool(load_mano_params("left", lone, cache_dir=cache)["left_shapedirs_fixed"])
+    write_standin_pickle(lone, "right")
+    assert bool(load_mano_params("left", lone, cache_dir=cache)["left_shapedirs_fixed"])
+
+
+def test_cache_disabled_writes_nothing(chumpy_mano_dir: Path, tmp_path: Path) -> None:
+    load_mano_params("right", chumpy_mano_dir, cache=False, cache_dir=tmp_path / "c")
+    assert not (tmp_path / "c").exists()
 
 
 def test_layer_from_model_path_and_env_var(chumpy_mano_dir: Path, monkeypatch) -> None:

@@ -246,6 +246,26 @@ def _write_npz_atomic(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
             os.unlink(tmp)
 
 
+def _read_cache(cache_path: Path, side: str) -> dict[str, Any] | None:
+    """Validated parameters from a cache file, or None (with a warning) when it is damaged or incomplete."""
+    try:
+        with np.load(cache_path, allow_pickle=False) as npz:
+            cached = {k: npz[k] for k in npz.files}
+        out = validate_mano_params(cached, cache_path)
+        if side == "left":
+            if "left_shapedirs_fixed" not in cached:
+                raise ValueError("missing key 'left_shapedirs_fixed'")
+            out["left_shapedirs_fixed"] = cached["left_shapedirs_fixed"]
+        return out
+    except Exception as exc:  # truncated zip, foreign file, wrong contents: all mean "rebuild"
+        warnings.warn(
+            f"ignoring damaged MANO cache {cache_path} ({type(exc).__name__}: {exc}); rebuilding it",
+            UserWarning,
+            stacklevel=3,
+        )
+        return None
+
+
 def load_mano_params(
     side: str,
     model_path: str | os.PathLike[str],
@@ -258,7 +278,9 @@ def load_mano_params(
     ``shapedirs`` fix of :func:`fix_left_shapedirs` needs ``MANO_RIGHT.pkl`` next to the left file; without
     it the left file is used as is and a ``UserWarning`` says so. The result is cached as
     ``mano_<side>_<sha256[:16]>.npz`` (``allow_pickle=False``) in ``cache_dir`` (default
-    ``EV2HANDS_CACHE_DIR`` or ``~/.cache/ev2hands``); the key also covers the right file used for the fix.
+    ``EV2HANDS_CACHE_DIR`` or ``~/.cache/ev2hands``); the key also covers the right file used for the fix,
+    so an edited pkl gets a new cache file. A cache file that cannot be read or fails validation is ignored
+    with a ``UserWarning`` and rewritten.
     Returns numpy arrays keyed as in the pkl (``f`` and ``kintree_table`` int64, the rest float64,
     ``shapedirs`` cut to 10 components) plus ``left_shapedirs_fixed`` (bool array) for the left hand.
     """
@@ -270,15 +292,9 @@ def load_mano_params(
         key = hashlib.sha256((key + _sha256(right_path)).encode()).hexdigest()  # type: ignore[arg-type]
     cache_path = Path(cache_dir or _default_cache_dir()) / f"mano_{side}_v{_CACHE_VERSION}_{key[:16]}.npz"
     if cache and cache_path.is_file():
-        try:
-            with np.load(cache_path, allow_pickle=False) as npz:
-                cached = {k: npz[k] for k in npz.files}
-            out = validate_mano_params(cached, cache_path)
-            if "left_shapedirs_fixed" in cached:
-                out["left_shapedirs_fixed"] = cached["left_shapedirs_fixed"]
-            return out
-        except (ValueError, OSError, KeyError):
-            pass  # stale or damaged cache: rebuild below
+        cached = _read_cache(cache_path, side)
+        if cached is not None:
+            return cached
     params = validate_mano_params(read_mano_pickle(path), path)
     if side == "left":
         if has_right:
