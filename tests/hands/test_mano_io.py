@@ -183,6 +183,26 @@ def test_missing_file(tmp_path: Path) -> None:
         load_hand_model("left", tmp_path)
 
 
+def test_file_path_form_and_side_mismatch(chumpy_mano_dir: Path) -> None:
+    from_file = load_hand_model("right", chumpy_mano_dir / "MANO_RIGHT.pkl", dtype=torch.float64)
+    np.testing.assert_array_equal(from_file.v_template.numpy(), standin_params("right")["v_template"])
+    with pytest.raises(ValueError, match=r"MANO_RIGHT\.pkl is the right-hand file but side='left'"):
+        load_hand_model("left", chumpy_mano_dir / "MANO_RIGHT.pkl")
+
+
+def test_pickle_that_is_not_a_dict_or_holds_unknown_chumpy(tmp_path: Path) -> None:
+    path = tmp_path / "MANO_RIGHT.pkl"
+    path.write_bytes(pickle.dumps([1, 2, 3], protocol=2))
+    with pytest.raises(ValueError, match=r"MANO_RIGHT.pkl: expected a pickled dict of MANO arrays, got list"):
+        read_mano_pickle(path)
+    # A chumpy node we cannot evaluate without chumpy (a product): refused, naming the key.
+    payload = (b"\x80\x02}q\x00X\n\x00\x00\x00v_templateq\x01cchumpy.ch_ops\nmultiply\nq\x02)\x81q\x03}"
+               b"q\x04X\x01\x00\x00\x00bq\x05K\x02sbs.")
+    path.write_bytes(payload)
+    with pytest.raises(ValueError, match=r"key 'v_template' holds an unsupported chumpy multiply object"):
+        read_mano_pickle(path)
+
+
 def test_corrupt_pickle(tmp_path: Path) -> None:
     (tmp_path / "MANO_RIGHT.pkl").write_bytes(b"\x80\x02}q\x00(X\x01\x00\x00")
     with pytest.raises(ValueError, match=r"MANO_RIGHT.pkl: not a readable MANO pickle"):
@@ -219,6 +239,9 @@ def test_missing_key(tmp_path: Path) -> None:
         ("weights", np.full((778, 16), 0.5), r"rows of 'weights' must sum to 1"),
         ("kintree_table", np.zeros((2, 16), np.int64), r"kintree_table parents"),
         ("hands_mean", np.full(45, np.nan), r"'hands_mean' contains NaN"),
+        ("f", np.full((1538, 3), 778), r"'f' indexes vertices outside 0\.\.777"),
+        ("hands_components", np.zeros((45, 45)), r"'hands_components' is singular"),
+        ("posedirs", np.zeros((778, 3, 135), dtype=object), r"'posedirs' has non-numeric dtype object"),
     ],
 )
 def test_invalid_contents(key: str, value: np.ndarray, message: str) -> None:

@@ -206,12 +206,21 @@ def fix_left_shapedirs(left_shapedirs: np.ndarray, right_shapedirs: np.ndarray) 
 
 
 def mano_file(side: str, model_path: str | os.PathLike[str]) -> Path:
-    """``MANO_RIGHT.pkl`` / ``MANO_LEFT.pkl`` inside folder ``model_path`` (or ``model_path`` itself)."""
+    """``MANO_RIGHT.pkl`` / ``MANO_LEFT.pkl`` inside folder ``model_path`` (or ``model_path`` itself).
+
+    A file named for the other side (``MANO_RIGHT.pkl`` with ``side='left'``) is refused with ``ValueError``.
+    """
     if side not in ("left", "right"):
         raise ValueError(f"side must be 'left' or 'right', got {side!r}")
     path = Path(model_path).expanduser()
     if path.is_dir() or path.suffix.lower() != ".pkl":
         path = path / f"MANO_{side.upper()}.pkl"
+    other = "left" if side == "right" else "right"
+    if path.name.upper() == f"MANO_{other.upper()}.PKL":
+        raise ValueError(
+            f"model_path {path} is the {other}-hand file but side={side!r}; pass the folder holding "
+            f"MANO_RIGHT.pkl and MANO_LEFT.pkl (or MANO_{side.upper()}.pkl itself)"
+        )
     if not path.is_file():
         raise FileNotFoundError(
             f"MANO file not found: {path} (set EV2HANDS_MANO_DIR or model_path to the folder "
