@@ -4,8 +4,10 @@
 
 Prints a table: CPU, threads, what was timed, rates, and the ratio to the goals of issue 3
 (renderer: frames/s for two hands + forearms + background at 346×260; end-to-end: simulated seconds per wall
-second with 2 shards in parallel on 2 cores; projected wall time of a paper-size dataset, 3.12e8 events,
-goal ≤ 12 h on 2 cores).
+second with 2 shards in parallel on 2 cores; projected wall time of a paper-size dataset, both from the
+event rate (3.12e8 events, Ev2Hands-S) and from the simulated seconds of ``size=paper``; goal ≤ 12 h on
+2 cores). Simulator kernel frames/s and events/s on its own: ``benchmarks/bench_esim.py``; rasterizer alone:
+``benchmarks/bench_renderer.py``.
 """
 
 from __future__ import annotations
@@ -156,7 +158,18 @@ def bench_end_to_end(seconds: float) -> dict[str, float]:
         "sim_s_per_wall_s": simulated / wall,
         "shard_wall_s": float(np.mean(per_shard_wall)),
         "paper_hours": PAPER_EVENTS / (events / wall) / 3600.0,
+        "paper_size_hours": paper_size_seconds() / (simulated / wall) / 3600.0,
     }
+
+
+def paper_size_seconds() -> float:
+    """Simulated seconds of ``size=paper`` (``conf/size/paper.yaml``: Σ num_sequences · duration_s)."""
+    from omegaconf import OmegaConf
+
+    from ev2hands.paths import CONF_DIR
+
+    splits = OmegaConf.load(Path(CONF_DIR) / "size" / "paper.yaml")["splits"]
+    return float(sum(float(s["num_sequences"]) * float(s["duration_s"]) for s in splits.values()))
 
 
 def main() -> None:
@@ -215,6 +228,14 @@ def main() -> None:
                 "projected paper size (3.12e8 events) on 2 cores",
                 f"{e['paper_hours']:.1f} h",
                 f"goal <= {GOAL_HOURS:.0f} h: ratio {e['paper_hours'] / GOAL_HOURS:.2f} of the budget",
+            )
+        )
+        rows.append(
+            (
+                f"projected size=paper ({paper_size_seconds():.0f} simulated s) on 2 cores",
+                f"{e['paper_size_hours']:.1f} h",
+                f"from the simulated s / wall s above; goal <= {GOAL_HOURS:.0f} h: ratio "
+                f"{e['paper_size_hours'] / GOAL_HOURS:.2f}",
             )
         )
     width = max(len(r[0]) for r in rows)

@@ -276,3 +276,11 @@ def test_camera_transform_is_the_hand_layer_one(models45):
         )
         after = model(go, zeros, torch.as_tensor(betas[:, side]), tr).vertices.double().numpy()
         np.testing.assert_allclose(after, before @ R.T + t, atol=2e-5)
+
+
+def test_flat_hand_mean_models_are_refused():
+    from ev2hands.hands.layer import load_hand_model
+
+    flat = tuple(load_hand_model(side, num_pca_comps=6, flat_hand_mean=True) for side in ("left", "right"))
+    with pytest.raises(ValueError, match="flat_hand_mean=False"):
+        interhand_sequences(MANO_JSON, CAMERA_JSON, 0, "400002", models=flat)

@@ -120,12 +120,13 @@ def test_each_action_produces_events_from_both_hands(action, models, subject) ->
 
 
 def test_time_scale_passes_through(models, subject) -> None:
-    motion = make_action("palm_wave", 0.3, subject, seed=0, models=models)
+    motion = make_action("palm_wave", 0.1, subject, seed=0, models=models)
     result = simulate_sequence(
         motion, subject, {"distractors_max": 0}, CAM, None, 0, models=models, time_scale=0.03
     )
-    assert result.gt["t_us"][-1] == 9000
-    assert result.stats["num_subframes"] > 20
+    assert result.gt["t_us"][-1] == 3000
+    # 3 ms hold 100 ms of motion: many sub-frames (3 ms of real-time motion would need one or two).
+    assert result.stats["num_subframes"] > 5
 
 
 class _NaNMotion(MotionSequence):

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -170,15 +169,12 @@ class HandGeometry:
     hand_length: float
 
 
-@lru_cache(maxsize=8)
 def default_hand_models(num_pca_comps: int = 6) -> tuple[Any, Any]:
-    """``(left, right)`` models from ``ev2hands.hands.load_hand_model`` (cached per ``num_pca_comps``)."""
-    from ev2hands.hands.layer import load_hand_model
+    """``(left, right)`` models with ``flat_hand_mean=False`` (the cached :func:`~ev2hands.synth.pipeline.
+    load_hand_models`, so actions, InterHand loading and rendering share one pair per ``num_pca_comps``)."""
+    from ev2hands.synth.pipeline import load_hand_models
 
-    return tuple(
-        load_hand_model(side, num_pca_comps=num_pca_comps, flat_hand_mean=False, use_pca=True)
-        for side in ("left", "right")
-    )
+    return load_hand_models(int(num_pca_comps), False)
 
 
 def _normalize(v: np.ndarray) -> np.ndarray:

@@ -374,9 +374,14 @@ def interhand_sequences(
     if max_frame_step < 1 or max_hand_gap_frames < 1:
         raise ValueError("max_frame_step and max_hand_gap_frames must be ≥ 1 frame")
     if models is None:
-        from ev2hands.synth.actions import default_hand_models
+        from ev2hands.synth.pipeline import load_hand_models
 
-        models = default_hand_models(int(num_pca_comps))
+        models = load_hand_models(int(num_pca_comps))
+    if any(getattr(model, "flat_hand_mean", False) for model in models):
+        raise ValueError(
+            "models: InterHand2.6M finger poses are offsets from MANO's hands_mean, which a "
+            "flat_hand_mean=True model does not hold; use flat_hand_mean=False models"
+        )
     cap = captures[capture_id]
     cam = cameras[capture_id][camera_id]
     names = load_interhand_sequence_names(data_json) if data_json is not None else {}

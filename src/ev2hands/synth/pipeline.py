@@ -159,12 +159,6 @@ def _gt_fields(models: Any, motion: Any, t_us: np.ndarray) -> dict[str, np.ndarr
     }
 
 
-def _gt_times(duration_us: int, rate_hz: float) -> np.ndarray:
-    step = 1e6 / float(rate_hz)
-    count = int(np.floor(duration_us / step + 1e-9)) + 1
-    return np.round(np.arange(count) * step).astype(np.int64)
-
-
 class _GeometryCache:
     """Remembers the geometry computed while sampling so the accepted sub-frames are not recomputed."""
 
@@ -248,7 +242,7 @@ def iter_sequence(
         background=scene.background_kind,
         num_distractors=len(scene.distractors),
     )
-    gt_all = _gt_times(duration, gt_rate_hz)
+    gt_all = motion.timestamps(gt_rate_hz)
     bounds = np.unique(np.append(np.arange(0, duration, sampling_cfg.chunk_us, dtype=np.int64), duration))
 
     def to_log(rgb: np.ndarray) -> np.ndarray:

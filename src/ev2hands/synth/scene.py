@@ -25,6 +25,7 @@ import numpy as np
 
 from ev2hands.synth.backgrounds import PROCEDURAL_KINDS, make_background
 from ev2hands.synth.camera import PinholeCamera
+from ev2hands.synth.motion import rotvec_to_matrix
 from ev2hands.synth.shading import LightRig, random_light_rig, shade_fragments, vertex_normals
 
 __all__ = ["FrameGeometry", "Render", "Scene", "SceneConfig", "cylinder_mesh", "ellipsoid_mesh"]
@@ -76,19 +77,6 @@ class SceneConfig:
                 "scene: vertex_noise_std_m ≥ 0, forearm_radius_m > 0 and num_lights ≥ 0 required"
             )
         return cfg
-
-
-def _axis_angle_to_matrix(rotvec: np.ndarray) -> np.ndarray:
-    """Rodrigues: (..., 3) axis-angle → (..., 3, 3)."""
-    theta = np.linalg.norm(rotvec, axis=-1, keepdims=True)
-    axis = rotvec / np.maximum(theta, 1e-12)
-    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
-    zeros = np.zeros_like(x)
-    skew = np.stack([zeros, -z, y, z, zeros, -x, -y, x, zeros], axis=-1).reshape(*rotvec.shape[:-1], 3, 3)
-    s = np.sin(theta)[..., None]
-    c = np.cos(theta)[..., None]
-    eye = np.broadcast_to(np.eye(3), skew.shape)
-    return eye + s * skew + (1 - c) * (skew @ skew)
 
 
 def cylinder_mesh(segments: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -290,7 +278,7 @@ class Scene:
             radii = np.array([rng.uniform(0.12, 0.22), rng.uniform(0.2, 0.35), rng.uniform(0.08, 0.14)])
         else:
             radii = np.array([rng.uniform(0.04, 0.06), rng.uniform(0.2, 0.35), rng.uniform(0.04, 0.06)])
-        rotation = _axis_angle_to_matrix(rng.normal(0, 0.6, size=3))
+        rotation = rotvec_to_matrix(rng.normal(0, 0.6, size=3))
         centre = np.array([rng.uniform(-0.35, 0.35), rng.uniform(-0.15, 0.25), rng.uniform(1.0, 1.6)])
         freq = rng.uniform(0.2, 0.8, size=3)
         max_amp = self.config.distractor_max_speed_mps / (2 * np.pi * freq)
@@ -318,7 +306,7 @@ class Scene:
         verts, joints = hand_meshes(
             self.models, hm.global_orient, hm.hand_pose, hm.betas, hm.transl, hm.present
         )
-        rot = _axis_angle_to_matrix(hm.global_orient)  # (T,2,3,3)
+        rot = rotvec_to_matrix(hm.global_orient)  # (T,2,3,3)
         if self.config.vertex_noise_std_m > 0:
             noise = np.einsum("thij,hvj->thvi", rot, self.vertex_noise[:, : verts.shape[2]])
             verts = verts + noise
