@@ -46,9 +46,42 @@ def test_real_datamodule_from_config(real_dir: Path) -> None:
     assert batch["joints_2d"] == "float32 (2, 2, 21, 2)"
 
 
-def test_missing_dataset_names_the_generate_command(tmp_path: Path) -> None:
+def _run_cli(monkeypatch: pytest.MonkeyPatch, cwd: Path, *overrides: str) -> None:
+    """``python -m ev2hands.data OVERRIDES`` in this process (its Hydra main reads ``sys.argv``)."""
+    from ev2hands.data.__main__ import main
+
+    monkeypatch.chdir(cwd)
+    monkeypatch.setattr(sys, "argv", ["ev2hands.data", *overrides])
+    main()
+
+
+def test_cli_serves_batches_and_writes_nothing(
+    tiny_dataset: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    _run_cli(monkeypatch, tmp_path, "data=synthetic", "representation=lnes", f"data.root={tiny_dataset}",
+             "data.batch_size=2", "num_batches=1")  # fmt: skip
+    out = capsys.readouterr().out
+    assert f"SyntheticEventsDataModule at {tiny_dataset} (representation=lnes)" in out
+    assert "float32 (2, 2, 260, 346)" in out and "train" in out and "val" in out
+    assert list(tmp_path.iterdir()) == []  # a read-only command: no Hydra output folder or log file
+
+
+def test_missing_dataset_names_the_generate_command(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    root = tmp_path / "nothing_here"
+    with pytest.raises(SystemExit) as info:
+        _run_cli(monkeypatch, tmp_path, f"data.root={root}")
+    assert info.value.code != 0
+    captured = capsys.readouterr()
+    assert f"python -m ev2hands.generate size=quick output_dir={root}" in captured.err + captured.out
+
+
+@pytest.mark.slow
+def test_missing_dataset_from_the_command_line(tmp_path: Path) -> None:
     root = tmp_path / "nothing_here"
     command = [sys.executable, "-m", "ev2hands.data", f"data.root={root}"]
-    proc = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode != 0
     assert f"python -m ev2hands.generate size=quick output_dir={root}" in proc.stderr + proc.stdout
+    assert [p.name for p in tmp_path.iterdir()] == []
