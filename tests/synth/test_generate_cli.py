@@ -394,3 +394,35 @@ def test_tiny_end_to_end_every_action_and_both_hands(tmp_path) -> None:
                 seen.add(man["actions"][action])
     assert seen == set(man["actions"]) and len(seen) == 8
     assert all(man["splits"][k] for k in ("train", "val", "test"))
+
+
+def test_slurm_launcher_config_uses_submitit_fields() -> None:
+    """conf/hydra/launcher/generate_slurm.yaml extends the submitit SLURM launcher with known fields only."""
+    cfg = OmegaConf.load(CONF_DIR / "hydra" / "launcher" / "generate_slurm.yaml")
+    assert list(cfg.pop("defaults")) == ["submitit_slurm"]
+    submitit_fields = {  # hydra-submitit-launcher 1.2 SlurmQueueConf
+        "submitit_folder", "timeout_min", "cpus_per_task", "gpus_per_node", "tasks_per_node", "mem_gb",
+        "nodes", "name", "partition", "qos", "comment", "constraint", "exclude", "gres", "cpus_per_gpu",
+        "gpus_per_task", "mem_per_gpu", "mem_per_cpu", "account", "signal_delay_s", "max_num_timeout",
+        "additional_parameters", "array_parallelism", "setup",
+    }  # fmt: skip
+    assert set(cfg) <= submitit_fields and cfg.cpus_per_task == 1
+
+
+@pytest.mark.slow
+def test_joblib_multirun_shards_then_manifest(tmp_path) -> None:
+    """The documented parallel recipe: Hydra multirun over shard=... with the joblib launcher, then merge."""
+    out = tmp_path / "multi"
+    common = [*MICRO, f"output_dir={out}"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "ev2hands.generate", "-m", *common, "shard=0,1,2,3", "hydra/launcher=joblib",
+         "hydra.launcher.n_jobs=2"],
+        capture_output=True, text=True, timeout=900, cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert sorted(p.name for p in out.glob("*.h5")) == sorted(
+        ["train-00000.h5", "train-00001.h5", "val-00000.h5", "test-00000.h5"]
+    )
+    assert not (out / "manifest.json").exists()  # shard jobs never write the manifest
+    summary = generate_dataset(_cfg(out, "stage=manifest"))
+    assert summary["dataset_events"] > 0 and (out / "manifest.json").exists()
