@@ -156,6 +156,14 @@ def test_penetration_loss_bad_arguments(sphere):
     vertices, faces = _two_spheres(sphere, [0.095])
     with pytest.raises(ValueError, match="collision_pairs"):
         PenetrationLoss()(vertices, faces, collision_pairs=[])
+    with pytest.raises(ValueError, match=r"collision_pairs must be integer \(K,2\) face indices"):
+        PenetrationLoss()(vertices, faces, collision_pairs=[torch.tensor([[0, faces.shape[0]]])])
+    with pytest.raises(ValueError, match="faces must have shape"):
+        PenetrationLoss()(vertices, faces[:, :2])
+    with pytest.raises(ValueError, match="faces must be an integer array"):
+        PenetrationLoss()(vertices, faces.double())
+    with pytest.raises(ValueError, match="vertices must be finite"):
+        PenetrationLoss()(torch.full_like(vertices, float("nan")), faces)
 
 
 def test_collision_percentage_definitions_and_close_frame_rule(sphere):

@@ -115,6 +115,13 @@ def test_left_is_exact_mirror_of_right() -> None:
     mx_t = torch.tensor(mx)
     torch.testing.assert_close(b.vertices, a.vertices * mx_t, atol=1e-12, rtol=0)
     torch.testing.assert_close(b.joints, a.joints * mx_t, atol=1e-12, rtol=0)
+    # With PCA and hands_mean, the *same* coefficients give the mirrored hand (both bases are mirrored).
+    pca_right = load_hand_model("right", dtype=torch.float64)
+    pca_left = load_hand_model("left", dtype=torch.float64)
+    coeffs = torch.randn(4, 6, dtype=torch.float64)
+    a = pca_right(global_orient=go, hand_pose=coeffs, betas=betas)
+    b = pca_left(global_orient=go * mirror, hand_pose=coeffs, betas=betas)
+    torch.testing.assert_close(b.vertices, a.vertices * mx_t, atol=1e-12, rtol=0)
     # Left normals stay outward.
     assert trimesh.Trimesh(l["v_template"], closed_faces("left"), process=False).volume > 1e-4
 

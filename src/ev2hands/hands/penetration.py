@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ev2hands.hands.collisions import ArrayLike, _as_tensor, find_collisions, fuse_hands
+from ev2hands.hands.collisions import ArrayLike, _as_tensor, _validate, find_collisions, fuse_hands
 
 __all__ = [
     "CollisionStats",
@@ -208,10 +208,11 @@ class PenetrationLoss(nn.Module):
 
         `collision_pairs` (B tensors `(K_b,2)`) may be given; otherwise `find_collisions` runs under no_grad.
         """
-        if not isinstance(vertices, torch.Tensor) or vertices.ndim != 3 or vertices.shape[-1] != 3:
-            raise ValueError(f"vertices must be a torch.Tensor of shape (B, V, 3), got "
-                             f"{getattr(vertices, 'shape', type(vertices).__name__)}")
-        faces_t = _as_tensor(faces, "faces").to(vertices.device, torch.int64)
+        if not isinstance(vertices, torch.Tensor):
+            raise ValueError(
+                f"vertices must be a torch.Tensor of shape (B, V, 3), got {type(vertices).__name__}"
+            )
+        _, faces_t = _validate(vertices.detach(), faces)
         if collision_pairs is None:
             collision_pairs = find_collisions(vertices, faces_t,
                                               touching_counts_as_collision=self.touching_counts_as_collision)
@@ -219,6 +220,12 @@ class PenetrationLoss(nn.Module):
         if len(collision_pairs) != num_samples:
             raise ValueError(f"collision_pairs must hold one (K,2) tensor per sample ({num_samples}), got "
                              f"{len(collision_pairs)}")
+        num_faces = faces_t.shape[0]
+        for pairs_b in collision_pairs:
+            if pairs_b.numel() and (pairs_b.ndim != 2 or pairs_b.shape[1] != 2 or pairs_b.is_floating_point()
+                                    or int(pairs_b.min()) < 0 or int(pairs_b.max()) >= num_faces):
+                raise ValueError(f"collision_pairs must be integer (K,2) face indices in [0, {num_faces}), "
+                                 f"got shape {tuple(pairs_b.shape)}")
         zero = (vertices * 0.0).sum(dim=(1, 2))
         counts = [int(p.shape[0]) for p in collision_pairs]
         if sum(counts) == 0:
