@@ -206,3 +206,13 @@ def test_wrong_dtype_and_batch_mismatch_rejected(right64) -> None:
 def test_axis_angle_to_pca_rejects_wrong_width(right64) -> None:
     with pytest.raises(ValueError, match=r"pose45 must have shape \(B, 45\)"):
         right64.axis_angle_to_pca(torch.zeros(2, 44, dtype=torch.float64))
+    with pytest.raises(ValueError, match=r"num_comps must be an int in 1\.\.45"):
+        right64.axis_angle_to_pca(torch.zeros(2, 45, dtype=torch.float64), num_comps=46)
+    with pytest.raises(ValueError, match=r"coeffs must be a tensor of shape \(B, k\)"):
+        right64.pca_to_axis_angle(torch.zeros(2, 46, dtype=torch.float64))
+
+
+def test_empty_batch() -> None:
+    model = load_hand_model("right")
+    out = model(global_orient=torch.zeros(0, 3), hand_pose=torch.zeros(0, 6))
+    assert out.vertices.shape == (0, 778, 3) and out.joints.shape == (0, 21, 3)

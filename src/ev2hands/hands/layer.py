@@ -219,8 +219,11 @@ class HandModel(nn.Module):
 
     def pca_to_axis_angle(self, coeffs: Tensor) -> Tensor:
         """PCA coefficients (B,k), k ≤ 45 → finger pose (B,45) axis-angle, mean added unless flat."""
-        if coeffs.ndim != 2 or not 1 <= coeffs.shape[1] <= 45:
-            raise ValueError(f"coeffs must have shape (B, k) with k <= 45, got {tuple(coeffs.shape)}")
+        if not isinstance(coeffs, Tensor) or coeffs.ndim != 2 or not 1 <= coeffs.shape[1] <= 45:
+            raise ValueError(
+                f"coeffs must be a tensor of shape (B, k) with 1 <= k <= 45, "
+                f"got {getattr(coeffs, 'shape', coeffs)}"
+            )
         comps = self.hands_components[: coeffs.shape[1]]
         return coeffs.to(comps.dtype) @ comps + self.hand_mean
 
@@ -229,9 +232,11 @@ class HandModel(nn.Module):
 
         ``c = (pose45 - mean) · inv(hands_components)`` truncated (mean = 0 for ``flat_hand_mean``).
         """
-        if pose45.ndim != 2 or pose45.shape[1] != 45:
-            raise ValueError(f"pose45 must have shape (B, 45), got {tuple(pose45.shape)}")
+        if not isinstance(pose45, Tensor) or pose45.ndim != 2 or pose45.shape[1] != 45:
+            raise ValueError(f"pose45 must have shape (B, 45), got {getattr(pose45, 'shape', pose45)}")
         n = self.num_pca_comps if num_comps is None else num_comps
+        if not isinstance(n, int) or not 1 <= n <= 45:
+            raise ValueError(f"num_comps must be an int in 1..45, got {num_comps!r}")
         full = (pose45.to(self.hand_mean.dtype) - self.hand_mean) @ self.hands_components_inv
         return full[:, :n]
 
