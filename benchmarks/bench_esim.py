@@ -126,13 +126,15 @@ def main() -> None:
     }
     # interleaved repeats, best of each: a shared/loaded machine then biases all cases alike
     best = dict.fromkeys(cases, np.inf)
+    best_cpu = dict.fromkeys(cases, np.inf)
     for fn in cases.values():
         fn()
     for _ in range(args.repeats):
         for name, fn in cases.items():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.thread_time()
             fn()
             best[name] = min(best[name], time.perf_counter() - start)
+            best_cpu[name] = min(best_cpu[name], time.thread_time() - start_cpu)
     t_base = best["baseline: plain numba ESIM loop"]
     rows = [
         (name, seconds, len(baseline_events[0]) if name.startswith("baseline") else len(events))
@@ -158,6 +160,15 @@ def main() -> None:
         print(
             f"{label:50s} {seconds * 1e3:8.1f} {fps:9.0f} {count / seconds / 1e6:7.2f} "
             f"{t_base / seconds:10.2f}x {fps / GOAL_FPS:10.2f}x"
+        )
+    cpu_base = best_cpu["baseline: plain numba ESIM loop"]
+    print("\nsame runs, this thread's CPU time (less sensitive to a loaded machine):")
+    print(f"{'what':50s} {'cpu ms':>8s} {'frames/s':>9s} {'Mev/s':>7s} {'vs baseline':>11s}")
+    for label, seconds in best_cpu.items():
+        count = len(baseline_events[0]) if label.startswith("baseline") else len(events)
+        print(
+            f"{label:50s} {seconds * 1e3:8.1f} {pairs / seconds:9.0f} {count / seconds / 1e6:7.2f} "
+            f"{cpu_base / seconds:10.2f}x"
         )
 
 

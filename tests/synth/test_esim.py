@@ -303,3 +303,17 @@ def test_invalid_inputs_raise() -> None:
         sim.step(np.zeros((4, 5)), 20)
     with pytest.raises(ValueError, match="t_us"):
         sim.step(np.zeros((4, 5)), 5, labels=np.zeros((4, 5), np.uint8))
+
+
+def test_output_growth_inside_a_step_keeps_results_exact() -> None:
+    # ~20 events per pixel in one frame pair: far more than the simulator's first output estimate, so the
+    # kernel's scratch and output buffers grow mid-step; noise and labels must stay merged correctly
+    rng = np.random.default_rng(12)
+    video = np.cumsum(rng.normal(0.0, 1.0, (4, 60, 70)), axis=0)
+    video[1] += 2.0
+    t_us = np.array([0, 500, 1000, 5000])
+    labels = rng.integers(0, 3, video.shape).astype(np.uint8)
+    params = {"threshold_pos": 0.1, "threshold_neg": 0.1, "shot_noise_hz": 2000.0, "seed": 2}
+    fast = simulate_events(video, t_us, labels=labels, **params)
+    assert len(fast) > 3 * 60 * 70 * 10
+    assert fast.tobytes() == simulate_events_reference(video, t_us, labels=labels, **params).tobytes()
