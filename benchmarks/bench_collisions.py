@@ -1,8 +1,8 @@
 """Collision detection and PenetrationLoss timings on one CPU core.
 
 Scene: the two stand-in hands (right hand and left hand at mean pose, palm to palm, pushed 1 cm past
-first contact), fused into one mesh (2 × 1538 faces). Without the hand model, two UV spheres of 1440 faces
-overlapping by 1 cm. Run: `.venv/bin/python benchmarks/bench_collisions.py [--repeats N]`.
+first contact), fused into one mesh (2 × 1538 faces). Run:
+`.venv/bin/python benchmarks/bench_collisions.py [--repeats N] [--depth-mm D]`.
 """
 
 from __future__ import annotations
@@ -12,40 +12,15 @@ import os
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import argparse
-import platform
-import statistics
-import time
-from collections.abc import Callable
 
 import numba
 import numpy as np
 import torch
 
+from bench_hand_layer import cpu_model, median_seconds  # same folder (run as a script)
 from ev2hands.hands import PenetrationLoss, find_collisions
 from ev2hands.hands.collisions import find_collisions_bruteforce, fuse_meshes
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as handle:
-            for line in handle:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
-def median_seconds(fn: Callable[[], object], repeats: int, warmup: int = 3) -> tuple[float, float]:
-    """(median, minimum) wall time of `fn` in seconds after `warmup` calls."""
-    for _ in range(warmup):
-        fn()
-    samples = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        samples.append(time.perf_counter() - start)
-    return statistics.median(samples), min(samples)
+from ev2hands.hands.layer import load_hand_model
 
 
 def place_in_contact(left: torch.Tensor, right: torch.Tensor, faces: torch.Tensor, depth_m: float,
@@ -76,11 +51,8 @@ def place_in_contact(left: torch.Tensor, right: torch.Tensor, faces: torch.Tenso
     return fused(apart - depth_m)
 
 
-def hands_scene(depth_m: float) -> tuple[torch.Tensor, torch.Tensor, str] | None:
-    try:
-        from ev2hands.hands.layer import load_hand_model
-    except ImportError:
-        return None
+def hands_scene(depth_m: float) -> tuple[torch.Tensor, torch.Tensor, str]:
+    """Fused `(1,3076,3)` vertices and `(3076,3)` faces of the two stand-in hands palm to palm."""
     meshes = []
     # The left model mirrors the right in x; turning it by π about z mirrors it in y: palms face each other.
     for side, orient in (("left", [0.0, 0.0, np.pi]), ("right", [0.0, 0.0, 0.0])):
@@ -95,18 +67,6 @@ def hands_scene(depth_m: float) -> tuple[torch.Tensor, torch.Tensor, str] | None
                              f"{len(right_faces)} faces, pushed {depth_m * 1e3:.0f} mm past first contact")
 
 
-def spheres_scene(depth_m: float) -> tuple[torch.Tensor, torch.Tensor, str]:
-    import trimesh
-
-    sphere = trimesh.creation.uv_sphere(radius=0.05, count=[20, 20])
-    base = torch.as_tensor(sphere.vertices)
-    faces = torch.as_tensor(sphere.faces)
-    shift = torch.tensor([0.1 - depth_m, 0.0, 0.0], dtype=torch.float64)
-    vertices, fused_faces = fuse_meshes([base[None], (base + shift)[None]], [faces, faces])
-    return vertices, fused_faces, (f"two UV spheres (no hand model), {len(faces)} + {len(faces)} faces, "
-                                   f"overlapping by {depth_m * 1e3:.0f} mm")
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=200)
@@ -114,8 +74,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
 
-    scene = hands_scene(args.depth_mm * 1e-3) or spheres_scene(args.depth_mm * 1e-3)
-    vertices, faces, description = scene
+    vertices, faces, description = hands_scene(args.depth_mm * 1e-3)
     vertices32 = vertices.float()
     rng = np.random.default_rng(0)
     batch = vertices32 + torch.as_tensor(rng.normal(scale=5e-4, size=(16, 1, 3)), dtype=torch.float32)

@@ -60,15 +60,20 @@ def naive_lbs(
     return verts + transl[:, None]
 
 
-def median_ms(fn: Callable[[], None], repeats: int, warmup: int = 5) -> float:
+def median_seconds(fn: Callable[[], object], repeats: int, warmup: int = 5) -> tuple[float, float]:
+    """(median, minimum) wall time of ``fn`` in seconds after ``warmup`` calls."""
     for _ in range(warmup):
         fn()
-    times = []
+    samples = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        start = time.perf_counter()
         fn()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return statistics.median(times)
+        samples.append(time.perf_counter() - start)
+    return statistics.median(samples), min(samples)
+
+
+def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 5) -> float:
+    return median_seconds(fn, repeats, warmup)[0] * 1e3
 
 
 def main() -> None:
@@ -90,6 +95,10 @@ def main() -> None:
             ]
 
             grad_params = [p.clone().requires_grad_(True) for p in params]
+            with torch.no_grad():
+                gap = (model(*params).vertices - naive_lbs(model, *params)).abs().max().item()
+            if gap > 1e-5:
+                raise RuntimeError(f"naive LBS baseline differs from the layer by {gap:.2e} m")
 
             def fwd(params: list[torch.Tensor] = params) -> None:
                 with torch.no_grad():
