@@ -18,7 +18,7 @@ from torch import Tensor, nn
 
 from ev2hands.hands.joints import MANO21_TO_OPENPOSE
 from ev2hands.hands.rotations import axis_angle_to_matrix, matrix_to_axis_angle
-from ev2hands.hands.standin import MANO_PARENTS, NUM_FACES, NUM_JOINTS, NUM_VERTICES
+from ev2hands.hands.standin import MANO_PARENTS, NUM_FACES, NUM_JOINTS, NUM_VERTICES, check_side
 
 __all__ = ["MANO_TIP_VERTEX_IDS", "STANDIN", "HandModel", "HandOutput", "load_hand_model"]
 
@@ -122,8 +122,7 @@ class HandModel(nn.Module):
         name: str = "hand",
     ) -> None:
         super().__init__()
-        if side not in ("left", "right"):
-            raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+        check_side(side)
         if dtype not in (torch.float32, torch.float64):
             raise ValueError(f"dtype must be torch.float32 or torch.float64, got {dtype}")
         if not isinstance(num_pca_comps, int) or not 1 <= num_pca_comps <= 45:
@@ -347,8 +346,7 @@ def load_hand_model(
     loaded without chumpy (see :mod:`ev2hands.hands.mano_io`); ``None`` → ``EV2HANDS_MANO_DIR`` when set,
     else the embedded stand-in; ``"standin"`` → always the stand-in (which is **not MANO**).
     """
-    if side not in ("left", "right"):
-        raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+    check_side(side)
     model_dir = _resolve_model_dir(model_path)
     if model_dir is None:
         from ev2hands.hands.standin import STANDIN_NAME, standin_params, standin_tip_vertex_ids

@@ -13,7 +13,6 @@ import hashlib
 import io
 import os
 import pickle
-import tempfile
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -21,7 +20,14 @@ from typing import Any
 
 import numpy as np
 
-from ev2hands.hands.standin import MANO_PARENTS, NUM_FACES, NUM_JOINTS, NUM_VERTICES
+from ev2hands.hands.standin import (
+    MANO_PARENTS,
+    NUM_FACES,
+    NUM_JOINTS,
+    NUM_VERTICES,
+    atomic_write_bytes,
+    check_side,
+)
 
 __all__ = [
     "EXPECTED_SHAPES",
@@ -210,8 +216,7 @@ def mano_file(side: str, model_path: str | os.PathLike[str]) -> Path:
 
     A file named for the other side (``MANO_RIGHT.pkl`` with ``side='left'``) is refused with ``ValueError``.
     """
-    if side not in ("left", "right"):
-        raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+    check_side(side)
     path = Path(model_path).expanduser()
     if path.is_dir() or path.suffix.lower() != ".pkl":
         path = path / f"MANO_{side.upper()}.pkl"
@@ -244,15 +249,9 @@ def _default_cache_dir() -> Path:
 
 
 def _write_npz_atomic(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp.npz", dir=path.parent)
-    os.close(fd)
-    try:
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 def _read_cache(cache_path: Path, side: str) -> dict[str, Any] | None:

@@ -645,7 +645,8 @@ def _standin_full(side: str) -> dict[str, np.ndarray]:
     return params
 
 
-def _check_side(side: str) -> str:
+def check_side(side: str) -> str:
+    """``side`` if it is 'left' or 'right', else ``ValueError``."""
     if side not in ("left", "right"):
         raise ValueError(f"side must be 'left' or 'right', got {side!r}")
     return side
@@ -659,7 +660,7 @@ def standin_params(side: str) -> dict[str, np.ndarray]:
     ``posedirs`` (778,3,135), ``hands_components`` (45,45), ``hands_mean`` (45,), ``hands_coeffs`` (1554,45),
     ``bs_style``, ``bs_type``. Returns fresh copies.
     """
-    full = _standin_full(_check_side(side))
+    full = _standin_full(check_side(side))
     return {
         k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in full.items() if not k.startswith("_")
     }
@@ -667,7 +668,7 @@ def standin_params(side: str) -> dict[str, np.ndarray]:
 
 def standin_tip_vertex_ids(side: str = "right") -> np.ndarray:
     """Fingertip vertex ids (5,) of the stand-in: thumb, index, middle, ring, pinky (same on both sides)."""
-    return _standin_full(_check_side(side))["_tip_ids"].copy()
+    return _standin_full(check_side(side))["_tip_ids"].copy()
 
 
 def closed_faces(side: str, faces: np.ndarray | None = None) -> np.ndarray:
@@ -675,7 +676,7 @@ def closed_faces(side: str, faces: np.ndarray | None = None) -> np.ndarray:
 
     The 14 faces fan the 16-vertex wrist loop of the stand-in, wound so that normals stay outward.
     """
-    full = _standin_full(_check_side(side))
+    full = _standin_full(check_side(side))
     open_faces = full["f"] if faces is None else np.asarray(faces)
     return np.concatenate([open_faces.astype(np.int64), full["_closed_extra"]])
 
@@ -721,7 +722,8 @@ class _MANOStylePickler(pickle._Pickler):  # type: ignore[name-defined,misc]
         self.memoize(obj)
 
 
-def _atomic_write_bytes(path: Path, payload: bytes) -> None:
+def atomic_write_bytes(path: Path, payload: bytes) -> None:
+    """Write ``payload`` to ``path`` through a temporary file in the same folder and a rename."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
@@ -748,7 +750,7 @@ def write_standin_pickle(
     """
     import scipy.sparse
 
-    side = _check_side(side)
+    side = check_side(side)
     out = Path(path)
     if out.is_dir() or out.suffix != ".pkl":
         out = out / f"MANO_{side.upper()}.pkl"
@@ -770,5 +772,5 @@ def write_standin_pickle(
         buffer = io.BytesIO()
         _MANOStylePickler(buffer, protocol=2).dump(data)
         payload = buffer.getvalue()
-    _atomic_write_bytes(out, payload)
+    atomic_write_bytes(out, payload)
     return out
