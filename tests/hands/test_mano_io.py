@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import pickle
 import sys
 import warnings
@@ -33,11 +32,18 @@ KEYS = (
 )
 
 
-def test_chumpy_is_not_needed(chumpy_mano_dir: Path) -> None:
-    assert importlib.util.find_spec("chumpy") is None
+def test_chumpy_is_not_needed(chumpy_mano_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Make chumpy unimportable even where it happens to be installed.
+    for name in ("chumpy", "chumpy.ch", "chumpy.reordering"):
+        monkeypatch.setitem(sys.modules, name, None)
+    payload = (chumpy_mano_dir / "MANO_RIGHT.pkl").read_bytes()
+    with pytest.raises(ImportError):
+        pickle.loads(payload, encoding="latin1")  # the file really references chumpy classes
     raw = read_mano_pickle(chumpy_mano_dir / "MANO_RIGHT.pkl")
-    assert "chumpy" not in sys.modules
     assert isinstance(raw["J_regressor"], np.ndarray) and raw["shapedirs"].shape == (778, 3, 10)
+    assert isinstance(raw["v_template"], np.ndarray) and raw["v_template"].shape == (778, 3)
+    model = load_hand_model("right", chumpy_mano_dir)
+    assert model.name == "mano" and model().vertices.shape == (1, 778, 3)
 
 
 @pytest.mark.parametrize("side", ["right", "left"])

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import hashlib
+import os
 import pickle
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -176,6 +180,32 @@ def test_generation_is_deterministic() -> None:
     np.testing.assert_array_equal(standin._pca_basis(first)[0], standin._pca_basis(second)[0])
 
 
+def test_generation_is_identical_across_processes() -> None:
+    """Same bytes in a fresh interpreter with another hash seed (no dependence on set/dict order)."""
+    code = (
+        "import hashlib, numpy as np\n"
+        "from ev2hands.hands.standin import standin_params\n"
+        "h = hashlib.sha256()\n"
+        "for side in ('right', 'left'):\n"
+        "    p = standin_params(side)\n"
+        "    for k in sorted(p):\n"
+        "        if isinstance(p[k], np.ndarray): h.update(np.ascontiguousarray(p[k]).tobytes())\n"
+        "print(h.hexdigest())\n"
+    )
+    digests = {
+        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                       env={**os.environ, "PYTHONHASHSEED": seed}).stdout.strip()
+        for seed in ("1", "12345")
+    }
+    here = hashlib.sha256()
+    for side in ("right", "left"):
+        p = standin_params(side)
+        for k in sorted(p):
+            if isinstance(p[k], np.ndarray):
+                here.update(np.ascontiguousarray(p[k]).tobytes())
+    assert digests == {here.hexdigest()}
+
+
 def test_params_are_copies() -> None:
     a = standin_params("right")
     a["v_template"][:] = 0
@@ -190,11 +220,9 @@ def test_unknown_side_rejected() -> None:
 
 
 def test_pickles_plain_and_chumpy_style(tmp_path) -> None:
-    plain = (
-        write_standin_pickle(tmp_path / "plain", "right", chumpy_style=False)
-        if (tmp_path / "plain").mkdir() is None
-        else None
-    )
+    (tmp_path / "plain").mkdir()
+    plain = write_standin_pickle(tmp_path / "plain", "right", chumpy_style=False)
+    assert plain == tmp_path / "plain" / "MANO_RIGHT.pkl"
     with open(plain, "rb") as fh:
         data = pickle.load(fh, encoding="latin1")
     for key, shape in LAYOUT.items():
