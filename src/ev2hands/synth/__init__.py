@@ -14,6 +14,7 @@ _EXPORTS = {
     "face_values": "raster",
     "merge_meshes": "raster",
     "Fragments": "raster",
+    "empty_fragments": "raster",
     "rgb_to_log_bayer": "color",
     "EVENT_DTYPE": "esim",
     "LABELED_EVENT_DTYPE": "esim",
