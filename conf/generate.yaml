@@ -37,6 +37,8 @@ camera:
 hand_model:
   num_pca_comps: 6
   flat_hand_mean: false
+  # folder with MANO_RIGHT.pkl / MANO_LEFT.pkl (or set EV2HANDS_MANO_DIR); null: env var or the stand-in
+  model_path: null
 
 scene:
   vertex_noise_std_m: 0.003

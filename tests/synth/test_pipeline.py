@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from ev2hands.synth.actions import ACTIONS, make_action
 from ev2hands.synth.camera import PinholeCamera
@@ -166,3 +167,23 @@ def test_moving_distractors_produce_background_events(models, subject) -> None:
         motion, subject, {"distractors_max": 0, "light_drift": False}, CAM, None, 4, models=models
     )
     assert static.events.size == 0  # a static background alone never fires
+
+
+def test_hand_models_from_config_follows_model_path(tmp_path, monkeypatch) -> None:
+    """``hand_model.model_path`` reaches the real-MANO loader (the stand-in written in MANO's layout)."""
+    monkeypatch.setenv("EV2HANDS_CACHE_DIR", str(tmp_path / "cache"))
+    from ev2hands.hands.standin import write_standin_pickle
+    from ev2hands.synth.pipeline import hand_models_from_config
+
+    for side, name in (("right", "MANO_RIGHT.pkl"), ("left", "MANO_LEFT.pkl")):
+        write_standin_pickle(tmp_path / name, side)
+    config = {"num_pca_comps": 6, "flat_hand_mean": False, "model_path": str(tmp_path)}
+    left, right = hand_models_from_config(config)
+    default_left, default_right = hand_models_from_config({**config, "model_path": None})
+    assert (left.name, right.name) == ("mano", "mano")
+    assert (left.side, right.side) == ("left", "right")
+    assert default_right.name != "mano"
+    # the file holds the same hand as the embedded default, so both paths pose it identically
+    pose = torch.full((1, 6), 0.5)
+    assert torch.allclose(right(hand_pose=pose).vertices, default_right(hand_pose=pose).vertices, atol=1e-6)
+    assert torch.allclose(left(hand_pose=pose).vertices, default_left(hand_pose=pose).vertices, atol=1e-6)

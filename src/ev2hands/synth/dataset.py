@@ -360,13 +360,13 @@ def generate_shard(
     cfg: dict[str, Any], shard: ShardSpec, out: Path, progress: Callable[[int], None] | None = None
 ) -> dict[str, Any]:
     """Simulate and write one shard; returns its record (also written as the sidecar ``.<name>.json``)."""
-    from ev2hands.synth.pipeline import iter_sequence, load_hand_models
+    from ev2hands.synth.pipeline import hand_models_from_config, iter_sequence
     from ev2hands.synth.scene import SceneConfig
     from ev2hands.synth.writer import ShardWriter
 
     camera = build_camera(cfg)
     hm = cfg["hand_model"]
-    models = load_hand_models(int(hm["num_pca_comps"]), bool(hm.get("flat_hand_mean", False)))
+    models = hand_models_from_config(hm)
     scene_cfg = SceneConfig.from_dict(cfg.get("scene"))
     started = time.perf_counter()
     stats_all: list[dict[str, Any]] = []
@@ -454,9 +454,9 @@ def write_dataset_manifest(
         )
     camera = build_camera(cfg)
     hm = cfg["hand_model"]
-    from ev2hands.synth.pipeline import load_hand_models
+    from ev2hands.synth.pipeline import hand_models_from_config
 
-    model = load_hand_models(int(hm["num_pca_comps"]), bool(hm.get("flat_hand_mean", False)))[1]
+    model = hand_models_from_config(hm)[1]
     return write_manifest(
         out,
         records,

@@ -33,6 +33,7 @@ __all__ = [
     "SequenceChunk",
     "SequenceResult",
     "build_scene",
+    "hand_models_from_config",
     "iter_sequence",
     "load_hand_models",
     "simulate_sequence",
@@ -110,13 +111,30 @@ class SequenceResult:
 
 
 @lru_cache(maxsize=8)
-def load_hand_models(num_pca_comps: int, flat_hand_mean: bool = False) -> tuple[Any, Any]:
-    """``(left, right)`` hand models from ``ev2hands.hands.layer.load_hand_model`` (cached)."""
+def load_hand_models(
+    num_pca_comps: int, flat_hand_mean: bool = False, model_path: str | None = None
+) -> tuple[Any, Any]:
+    """``(left, right)`` hand models from ``ev2hands.hands.layer.load_hand_model``.
+
+    ``model_path=None`` follows ``load_hand_model``: ``EV2HANDS_MANO_DIR`` if set, else the embedded stand-in.
+    """
     from ev2hands.hands.layer import load_hand_model
 
     return tuple(  # type: ignore[return-value]
-        load_hand_model(side, num_pca_comps=int(num_pca_comps), flat_hand_mean=bool(flat_hand_mean)).eval()
+        load_hand_model(
+            side, model_path, num_pca_comps=int(num_pca_comps), flat_hand_mean=bool(flat_hand_mean)
+        ).eval()
         for side in ("left", "right")
+    )
+
+
+def hand_models_from_config(hand_model: dict[str, Any]) -> tuple[Any, Any]:
+    """:func:`load_hand_models` from a ``hand_model`` config node (``num_pca_comps``, ``flat_hand_mean``,
+    ``model_path``)."""
+    return load_hand_models(
+        int(hand_model["num_pca_comps"]),
+        bool(hand_model.get("flat_hand_mean", False)),
+        hand_model.get("model_path"),
     )
 
 

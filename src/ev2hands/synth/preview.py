@@ -59,7 +59,7 @@ def _load_shard(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
 def render_at(shard: str | Path, sequence: int, t_local_us: int) -> tuple[Any, Any]:
     """Re-render sequence ``sequence`` of ``shard`` at local time ``t_local_us``: ``(Render, camera)``."""
     from ev2hands.synth.dataset import _subject_for, build_camera, build_motion, plan_dataset
-    from ev2hands.synth.pipeline import build_scene, load_hand_models
+    from ev2hands.synth.pipeline import build_scene, hand_models_from_config
 
     path = Path(shard)
     cfg, _ = _load_shard(path)
@@ -68,7 +68,7 @@ def render_at(shard: str | Path, sequence: int, t_local_us: int) -> tuple[Any, A
         raise ValueError(f"{path.name} is not a shard of the dataset described by its own config")
     spec = plan[path.name].sequences[sequence]
     hm = cfg["hand_model"]
-    models = load_hand_models(int(hm["num_pca_comps"]), bool(hm.get("flat_hand_mean", False)))
+    models = hand_models_from_config(hm)
     motion = build_motion(cfg, spec, models)
     motion_ss, sim_ss = spec.seed_sequences()
     camera = build_camera(cfg)
