@@ -17,14 +17,15 @@ import numba
 import numpy as np
 import torch
 
-from bench_hand_layer import cpu_model, median_seconds  # same folder (run as a script)
+from _machine import cpu_model, load_average, median_seconds  # same folder (run as a script)
 from ev2hands.hands import PenetrationLoss, find_collisions
 from ev2hands.hands.collisions import find_collisions_bruteforce, fuse_meshes
 from ev2hands.hands.layer import load_hand_model
 
 
-def place_in_contact(left: torch.Tensor, right: torch.Tensor, faces: torch.Tensor, depth_m: float,
-                     axis: int = 0) -> torch.Tensor:
+def place_in_contact(
+    left: torch.Tensor, right: torch.Tensor, faces: torch.Tensor, depth_m: float, axis: int = 0
+) -> torch.Tensor:
     """Fused `(1,V,3)` vertices with `right` moved along `axis` to `depth_m` past first contact with `left`.
 
     Bisection between a separated start (right mesh 0.5 m further along the axis) and the centred position.
@@ -57,14 +58,24 @@ def hands_scene(depth_m: float) -> tuple[torch.Tensor, torch.Tensor, str]:
     # The left model mirrors the right in x; turning it by π about z mirrors it in y: palms face each other.
     for side, orient in (("left", [0.0, 0.0, np.pi]), ("right", [0.0, 0.0, 0.0])):
         model = load_hand_model(side, num_pca_comps=6)
-        output = model(global_orient=torch.tensor([orient]), hand_pose=torch.zeros(1, 6),
-                       betas=torch.zeros(1, 10), transl=torch.zeros(1, 3))
+        output = model(
+            global_orient=torch.tensor([orient]),
+            hand_pose=torch.zeros(1, 6),
+            betas=torch.zeros(1, 10),
+            transl=torch.zeros(1, 3),
+        )
         meshes.append((output.vertices[0].detach().double(), torch.as_tensor(model.faces)))
     (left, left_faces), (right, right_faces) = meshes
     _, faces = fuse_meshes([left[None], right[None]], [left_faces, right_faces])
     vertices = place_in_contact(left, right, faces, depth_m, axis=1)
-    return vertices, faces, (f"stand-in hands at mean pose, palm to palm, {len(left_faces)} + "
-                             f"{len(right_faces)} faces, pushed {depth_m * 1e3:.0f} mm past first contact")
+    return (
+        vertices,
+        faces,
+        (
+            f"stand-in hands at mean pose, palm to palm, {len(left_faces)} + "
+            f"{len(right_faces)} faces, pushed {depth_m * 1e3:.0f} mm past first contact"
+        ),
+    )
 
 
 def main() -> None:
@@ -83,10 +94,12 @@ def main() -> None:
     num_pairs = pairs.shape[0]
     fast = median_seconds(lambda: find_collisions(vertices32, faces), args.repeats)
     sweep = median_seconds(lambda: find_collisions(vertices32, faces, broad_phase="sweep"), args.repeats)
-    fast_batch = tuple(t / 16 for t in median_seconds(lambda: find_collisions(batch, faces),
-                                                      max(5, args.repeats // 16)))
-    brute = median_seconds(lambda: find_collisions_bruteforce(vertices32, faces), max(5, args.repeats // 20),
-                           warmup=1)
+    fast_batch = tuple(
+        t / 16 for t in median_seconds(lambda: find_collisions(batch, faces), max(5, args.repeats // 16))
+    )
+    brute = median_seconds(
+        lambda: find_collisions_bruteforce(vertices32, faces), max(5, args.repeats // 20), warmup=1
+    )
     assert torch.equal(find_collisions_bruteforce(vertices32, faces)[0], pairs)
 
     loss_fn = PenetrationLoss()
@@ -104,14 +117,23 @@ def main() -> None:
             leaf = frames.clone().requires_grad_(True)
             loss_fn(leaf, faces, collision_pairs=precomputed).sum().backward()
 
-        loss_rows.append((size, median_seconds(forward_backward, max(5, args.repeats // 4)),
-                          median_seconds(loss_only, max(5, args.repeats // 4))))
+        loss_rows.append(
+            (
+                size,
+                median_seconds(forward_backward, max(5, args.repeats // 4)),
+                median_seconds(loss_only, max(5, args.repeats // 4)),
+            )
+        )
 
-    print(f"CPU: {cpu_model()} ({os.cpu_count()} logical cores visible)")
-    print(f"threads: torch {torch.get_num_threads()}, numba {numba.get_num_threads()}; "
-          f"torch {torch.__version__}, numba {numba.__version__}, numpy {np.__version__}")
-    print(f"scene: {description}; {num_pairs} colliding pairs "
-          f"({num_pairs / faces.shape[0] * 100:.2f} % of {faces.shape[0]} faces), float32 input")
+    print(f"CPU: {cpu_model()} ({os.cpu_count()} logical cores visible, load {load_average()})")
+    print(
+        f"threads: torch {torch.get_num_threads()}, numba {numba.get_num_threads()}; "
+        f"torch {torch.__version__}, numba {numba.__version__}, numpy {np.__version__}"
+    )
+    print(
+        f"scene: {description}; {num_pairs} colliding pairs "
+        f"({num_pairs / faces.shape[0] * 100:.2f} % of {faces.shape[0]} faces), float32 input"
+    )
     print()
     print(f"{'what':58s} {'median ms':>10s} {'min ms':>8s} {'vs brute':>9s}")
     rows = [
@@ -125,11 +147,15 @@ def main() -> None:
     goal = "met" if fast[0] <= 5e-3 else "NOT met"
     print(f"goal <= 5 ms/frame on one core (median, B=1): {goal}; ratio = brute median / median")
     print()
-    print(f"{'PenetrationLoss forward+backward, median (min) ms':50s} {'B':>3s} {'with detection':>16s} "
-          f"{'pairs given':>16s}")
+    print(
+        f"{'PenetrationLoss forward+backward, median (min) ms':50s} {'B':>3s} {'with detection':>16s} "
+        f"{'pairs given':>16s}"
+    )
     for size, total, only in loss_rows:
-        print(f"{'':50s} {size:3d} {total[0] * 1e3:8.2f} ({total[1] * 1e3:5.2f}) "
-              f"{only[0] * 1e3:8.2f} ({only[1] * 1e3:5.2f})")
+        print(
+            f"{'':50s} {size:3d} {total[0] * 1e3:8.2f} ({total[1] * 1e3:5.2f}) "
+            f"{only[0] * 1e3:8.2f} ({only[1] * 1e3:5.2f})"
+        )
 
 
 if __name__ == "__main__":

@@ -5,7 +5,6 @@ Run: ``.venv/bin/python benchmarks/bench_data.py`` (writes a temporary dataset w
 
 from __future__ import annotations
 
-import platform
 import sys
 import tempfile
 import time
@@ -18,18 +17,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tests.data.conftest import ShardSpec, make_real_pickle, write_dataset
 
+from _machine import cpu_model, load_average  # same folder (run as a script)
 from ev2hands.data.real import RealEventsDataset
 from ev2hands.data.synthetic import SyntheticEventsDataset
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def _items_per_second(ds, num_items: int, shuffled: bool = False) -> float:
@@ -69,7 +59,10 @@ def main() -> None:
         rate = f"{len(real) / build:,.0f} windows/s"
         rows.append(("real load + index (1M events)", rate, f"{build:.2f} s"))
         rows.append(("real item, ec, M=2048", f"{_items_per_second(real, 300):,.0f} items/s", ""))
-    print(f"CPU: {_cpu_model()}; torch threads: {torch.get_num_threads()}; numpy {np.__version__}")
+    print(
+        f"CPU: {cpu_model()} (load {load_average()})"
+        f"; torch threads: {torch.get_num_threads()}; numpy {np.__version__}"
+    )
     print(f"{'what':<38} {'rate':>20} {'time':>8}")
     for what, rate, extra in rows:
         print(f"{what:<38} {rate:>20} {extra:>8}")

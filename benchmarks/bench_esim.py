@@ -8,26 +8,15 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import time
 
 import numpy as np
 from numba import njit
 
+from _machine import cpu_model, load_average  # same folder (run as a script)
 from ev2hands.synth.esim import simulate_events, simulate_events_reference
 
 GOAL_FPS, GOAL_EPS = 1800.0, 4.0e6
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as handle:
-            for line in handle:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def moving_blob_video(
@@ -149,7 +138,10 @@ def main() -> None:
     )
     t_ref *= pairs / (ref_frames - 1)
     rows.append((f"numpy reference (timed on {ref_frames - 1} pairs, scaled)", t_ref, len(events)))
-    print(f"CPU: {_cpu_model()} | single thread (numba kernels are serial) | os.cpu_count()={os.cpu_count()}")
+    print(
+        f"CPU: {cpu_model()} (load {load_average()})"
+        f" | single thread (numba kernels are serial) | os.cpu_count()={os.cpu_count()}"
+    )
     print(
         f"video: moving blob {video.shape[2]}x{video.shape[1]}, {pairs} frame pairs, C = {threshold}, "
         f"{len(events) / pairs:.0f} events/pair (ours) vs {len(baseline_events[0]) / pairs:.0f} (baseline)"

@@ -9,28 +9,15 @@ measured here, and (b) the reference number of building_blocks.md §1.2 (a pure-
 from __future__ import annotations
 
 import argparse
-import platform
-import statistics
-import time
 from collections.abc import Callable
 
 import torch
 
+from _machine import cpu_model, load_average, median_seconds  # same folder (run as a script)
 from ev2hands.hands.layer import HandModel, load_hand_model
 from ev2hands.hands.rotations import axis_angle_to_matrix
 
 REFERENCE_FWD_B1_MS = 1.0
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def naive_lbs(
@@ -60,18 +47,6 @@ def naive_lbs(
     return verts + transl[:, None]
 
 
-def median_seconds(fn: Callable[[], object], repeats: int, warmup: int = 5) -> tuple[float, float]:
-    """(median, minimum) wall time of ``fn`` in seconds after ``warmup`` calls."""
-    for _ in range(warmup):
-        fn()
-    samples = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        samples.append(time.perf_counter() - start)
-    return statistics.median(samples), min(samples)
-
-
 def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 5) -> float:
     return median_seconds(fn, repeats, warmup)[0] * 1e3
 
@@ -81,7 +56,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=50)
     args = parser.parse_args()
     model = load_hand_model("right")
-    print(f"CPU: {cpu_model()}  torch {torch.__version__}  model: {model.name} (float32, 6 PCA comps)")
+    print(
+        f"CPU: {cpu_model()}  load {load_average()}"
+        f"  torch {torch.__version__}  model: {model.name} (float32, 6 PCA comps)"
+    )
     print(
         f"{'threads':>7} {'B':>4} {'what':<22} {'ours ms':>9} {'naive ms':>9} {'naive/ours':>10}"
         f" {'vs ref 1.0 ms':>13}"

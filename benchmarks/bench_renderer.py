@@ -7,27 +7,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import time
 
 import numpy as np
 import trimesh
 
+from _machine import cpu_model, load_average  # same folder (run as a script)
 from ev2hands.synth.camera import PinholeCamera
 from ev2hands.synth.raster import empty_fragments, face_values, interpolate, merge_meshes, rasterize
 
 GOAL_FPS = 500.0
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as handle:
-            for line in handle:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def _hand_meshes() -> tuple[list[tuple[np.ndarray, np.ndarray]], str]:
@@ -100,7 +89,10 @@ def main() -> None:
             best[label] = max(best[label], args.frames / (time.perf_counter() - start))
             best_cpu[label] = max(best_cpu[label], args.frames / (time.thread_time() - start_cpu))
     coverage = rasterize(frames[0], faces, camera).mask.mean()
-    print(f"CPU: {_cpu_model()} | numba kernels single-threaded | os.cpu_count()={os.cpu_count()}")
+    print(
+        f"CPU: {cpu_model()} (load {load_average()})"
+        f" | numba kernels single-threaded | os.cpu_count()={os.cpu_count()}"
+    )
     print(
         f"scene: {hand_source}; + 2 forearm cylinders (36 sections); {len(faces)} faces; "
         f"{camera.width}x{camera.height}; coverage {coverage:.1%}; {args.frames} frames, best of "
