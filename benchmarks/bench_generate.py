@@ -24,18 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from _machine import cpu_model, load_average  # same folder (run as a script)
+
 PAPER_EVENTS = 3.12e8
 GOAL_HOURS = 12.0
 
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def bench_render(frames: int, distractors: bool) -> dict[str, float]:
@@ -179,8 +172,8 @@ def main() -> None:
     parser.add_argument("--skip-e2e", action="store_true")
     args = parser.parse_args()
     print(
-        f"CPU: {_cpu()}, cores: {os.cpu_count()}, 1 torch thread per process, "
-        f"python {platform.python_version()}"
+        f"CPU: {cpu_model()}, cores: {os.cpu_count()}, load {load_average()}, "
+        f"1 torch thread per process, python {platform.python_version()}"
     )
     rows = []
     for distractors in (False, True):
