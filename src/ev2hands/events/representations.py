@@ -9,12 +9,12 @@ if all times are equal, ``t' = 0``.
 
 from __future__ import annotations
 
-import threading
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
 
-from ._ec_kernels import NO_CLASS, ec_ragged, ec_sampled
+from ._ec_kernels import NO_CLASS, digit_bits, ec_ragged, ec_sampled_pcg, ec_sampled_rng
 
 __all__ = [
     "NO_CLASS",
@@ -28,7 +28,9 @@ __all__ = [
 SeedLike = int | np.random.Generator | None
 _COUNTS = ("raw", "normalized")
 _LABEL_RULES = ("unanimous", "majority")
-_scratch = threading.local()
+_MASK64 = (1 << 64) - 1
+_NO_LABELS = np.zeros(0, np.uint8)
+_ONE_START = np.zeros(1, np.int64)
 
 
 class EventClouds(NamedTuple):
@@ -51,19 +53,48 @@ def _rng(seed: SeedLike) -> np.random.Generator:
     return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
 
-def _pixel_grid(size: int) -> np.ndarray:
-    grids = getattr(_scratch, "grids", None)
-    if grids is None:
-        grids = _scratch.grids = {}
-    grid = grids.get(size)
-    if grid is None:
-        grid = grids[size] = np.full(size, -1, np.int32)
-    return grid
+@lru_cache(maxsize=4096)
+def _seed_state(seed: int) -> tuple[int, int]:
+    """PCG64 ``(state, inc)`` of ``np.random.default_rng(seed)`` (SeedSequence hashing costs ~10 µs)."""
+    st = np.random.default_rng(seed).bit_generator.state["state"]
+    return st["state"], st["inc"]
+
+
+def _pcg_words(state: int, inc: int) -> np.ndarray:
+    return np.array([state >> 64, state & _MASK64, inc >> 64, inc & _MASK64], np.uint64)
+
+
+def _sample(args: tuple, num_points: int, seed: SeedLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Run the resampling kernel with the random stream of ``seed`` (a Generator advances by B*M draws)."""
+    if isinstance(seed, np.random.Generator):
+        bit_gen = seed.bit_generator
+        if type(bit_gen) is not np.random.PCG64:
+            return ec_sampled_rng(*args, num_points, seed)
+        with bit_gen.lock:
+            full = bit_gen.state
+            words = _pcg_words(full["state"]["state"], full["state"]["inc"])
+            res = ec_sampled_pcg(*args, num_points, words)
+            full["state"]["state"] = (int(words[0]) << 64) | int(words[1])
+            bit_gen.state = full
+        return res
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0:
+        words = _pcg_words(*_seed_state(int(seed)))
+    else:
+        st = np.random.default_rng(seed).bit_generator.state["state"]
+        words = _pcg_words(st["state"], st["inc"])
+    return ec_sampled_pcg(*args, num_points, words)
+
+
+def _check_range(x: np.ndarray, y: np.ndarray, width: int, height: int) -> None:
+    for name, arr, bound in (("x", x, width), ("y", y, height)):
+        lo, hi = int(arr.min()), int(arr.max())
+        if lo < 0 or hi >= bound:
+            raise ValueError(f"'{name}' must lie in [0, {bound}), got range [{lo}, {hi}]")
 
 
 def _check_events(
     x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, width: int, height: int,
-    labels: np.ndarray | None,
+    labels: np.ndarray | None, check_range: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     if int(width) <= 0 or int(height) <= 0:
         raise ValueError(f"width and height must be positive, got {width} x {height}")
@@ -78,12 +109,8 @@ def _check_events(
             arrays[name] = arr = arr.astype(np.int64)  # integer-valued floats (e.g. from np.loadtxt)
         if arr.dtype.kind not in "iub":
             raise ValueError(f"'{name}' must hold integers (or integer-valued floats), got dtype {arr.dtype}")
-    if n:
-        for name, bound in (("x", width), ("y", height)):
-            arr = arrays[name]
-            lo, hi = int(arr.min()), int(arr.max())
-            if lo < 0 or hi >= bound:
-                raise ValueError(f"'{name}' must lie in [0, {bound}), got range [{lo}, {hi}]")
+    if n and check_range:
+        _check_range(arrays["x"], arrays["y"], width, height)
     t_arr = arrays["t"].astype(np.int64, copy=False)
     p_arr = arrays["p"]
     if p_arr.dtype.kind == "b":
@@ -127,7 +154,36 @@ def event_clouds(
         label_rule: ``"unanimous"`` (a pixel whose events disagree in any label gets class 3, else their
             common label) or ``"majority"`` (the label of more than half of the pixel's events, else 3;
             labels must be < 4).
+
+    Raises:
+        ValueError: on malformed input, e.g. an event of a window outside the ``width`` × ``height`` sensor
+            (only the events inside the windows are read and checked).
     """
+    starts_a = np.asarray(starts)
+    ends_a = np.asarray(ends)
+    if starts_a.ndim != 1 or starts_a.shape != ends_a.shape:
+        raise ValueError(f"starts and ends must be 1-D of equal length, got {starts_a.shape}, {ends_a.shape}")
+    starts_a = starts_a.astype(np.int64, copy=False)
+    ends_a = ends_a.astype(np.int64, copy=False)
+    n = len(np.asarray(t))
+    if len(starts_a) and (starts_a.min() < 0 or ends_a.max() > n or np.any(ends_a < starts_a)):
+        raise ValueError(f"window bounds must satisfy 0 <= starts <= ends <= {n} (number of events)")
+    if len(starts_a) and int(ends_a.max() - starts_a.min()) < n:
+        lo, hi = int(starts_a.min()), int(ends_a.max())  # convert / check only the events the windows use
+        x, y, t, p = (np.asarray(a)[lo:hi] for a in (x, y, t, p))
+        labels = None if labels is None else np.asarray(labels)[lo:hi]
+        starts_a, ends_a = starts_a - lo, ends_a - lo
+    return _clouds(
+        x, y, t, p, starts_a, ends_a, width, height, num_points, counts, seed, labels, t_windows, label_rule
+    )
+
+
+def _clouds(
+    x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, starts: np.ndarray, ends: np.ndarray,
+    width: int, height: int, num_points: int | None, counts: str, seed: SeedLike,
+    labels: np.ndarray | None, t_windows: np.ndarray | None, label_rule: str,
+) -> EventClouds:
+    """:func:`event_clouds` for valid int64 window bounds (coordinates are checked by the kernel)."""
     if counts not in _COUNTS:
         raise ValueError(f"counts must be one of {_COUNTS}, got {counts!r}")
     if label_rule not in _LABEL_RULES:
@@ -135,47 +191,34 @@ def event_clouds(
     if num_points is not None and (int(num_points) != num_points or num_points <= 0):
         raise ValueError(f"num_points must be a positive integer or None, got {num_points!r}")
     width, height = int(width), int(height)
-    starts_a = np.asarray(starts)
-    ends_a = np.asarray(ends)
-    if starts_a.ndim != 1 or starts_a.shape != ends_a.shape:
-        raise ValueError(f"starts and ends must be 1-D of equal length, got {starts_a.shape}, {ends_a.shape}")
-    starts_a = starts_a.astype(np.int64, copy=False)
-    ends_a = ends_a.astype(np.int64, copy=False)
-    x, y, t, p = np.asarray(x), np.asarray(y), np.asarray(t), np.asarray(p)
-    n = len(t)
-    if len(starts_a) and (
-        starts_a.min() < 0 or ends_a.max() > n or np.any(ends_a < starts_a)
-    ):
-        raise ValueError(f"window bounds must satisfy 0 <= starts <= ends <= {n} (number of events)")
-    if len(starts_a) and int(ends_a.max() - starts_a.min()) < n // 4:
-        # validate only the events the windows touch
-        lo, hi = int(starts_a.min()), int(ends_a.max())
-        sl = slice(lo, hi)
-        x, y, t, p = x[sl], y[sl], t[sl], p[sl]
-        labels = None if labels is None else np.asarray(labels)[sl]
-        starts_a, ends_a = starts_a - lo, ends_a - lo
-    x, y, t_arr, p_arr, lab = _check_events(x, y, t, p, width, height, labels)
+    x, y, t_arr, p_arr, lab = _check_events(x, y, t, p, width, height, labels, check_range=False)
     has_label = lab is not None
     majority = label_rule == "majority"
     if has_label and majority and len(lab) and int(lab.max()) > NO_CLASS:  # type: ignore[arg-type]
         raise ValueError(f"label_rule='majority' needs labels in 0..3, got max {int(lab.max())}")  # type: ignore[arg-type]
     if t_windows is not None:
         tw = np.asarray(t_windows, np.int64)
-        if tw.shape != (len(starts_a), 2):
-            raise ValueError(f"t_windows must have shape ({len(starts_a)}, 2), got {tw.shape}")
+        if tw.shape != (len(starts), 2):
+            raise ValueError(f"t_windows must have shape ({len(starts)}, 2), got {tw.shape}")
         t_lo, t_hi = np.ascontiguousarray(tw[:, 0]), np.ascontiguousarray(tw[:, 1])
     else:
-        t_lo = t_hi = np.zeros(len(starts_a), np.int64)
+        t_lo = t_hi = starts
     args = (
-        x, y, t_arr, p_arr, lab if has_label else np.zeros(0, np.uint8), has_label, majority,
-        starts_a, ends_a, width, height, _pixel_grid(width * height), counts == "normalized",
-        t_windows is not None, t_lo, t_hi,
+        x, y, t_arr, p_arr, lab if has_label else _NO_LABELS, has_label, majority, starts, ends, width,
+        height, digit_bits(width * height), counts == "normalized", t_windows is not None, t_lo, t_hi,
     )
     if num_points is None:
-        feat, point_label, offsets = ec_ragged(*args)
+        feat, point_label, offsets, bad = ec_ragged(*args)
+    else:
+        points, point_labels, num_active, bad = _sample(args, int(num_points), seed)
+    if bad >= 0:
+        s, e = int(starts[bad]), int(ends[bad])
+        _check_range(x[s:e], y[s:e], width, height)
+        raise AssertionError("kernel reported out-of-sensor events that the range check did not find")
+    if num_points is None:
         return EventClouds(feat, point_label if has_label else None, np.diff(offsets), offsets)
-    points, point_labels, num_active = ec_sampled(*args, int(num_points), _rng(seed))
-    offsets = np.concatenate([[0], np.cumsum(num_active)]).astype(np.int64)
+    offsets = np.zeros(len(num_active) + 1, np.int64)
+    np.cumsum(num_active, out=offsets[1:])
     return EventClouds(points, point_labels if has_label else None, num_active, offsets)
 
 
@@ -210,9 +253,9 @@ def event_cloud(
     if n == 0:
         raise ValueError("event_cloud: the window holds no events (skip empty windows, e.g. skip_empty=True)")
     tw = None if t_window is None else np.asarray([t_window], np.int64)
-    res = event_clouds(
-        x, y, t, p, np.zeros(1, np.int64), np.full(1, n, np.int64), width, height, num_points, counts,
-        seed, labels, tw, label_rule,
+    res = _clouds(
+        x, y, t, p, _ONE_START, np.full(1, n, np.int64), width, height, num_points, counts, seed, labels, tw,
+        label_rule,
     )
     cloud = res.points if num_points is None else res.points[0]
     if labels is None:
