@@ -1,11 +1,12 @@
 """Event-cloud (EC) building speed: ev2hands.events vs a per-window implementation of the official algorithm.
 
-Run: ``.venv/bin/python benchmarks/bench_event_cloud.py [--windows 2000] [--repeats 3]``
+Run: ``.venv/bin/python benchmarks/bench_event_cloud.py [--windows 2000] [--repeats 7]``
 
 One core (``NUMBA_NUM_THREADS=1``, BLAS/OpenMP threads 1, torch not imported). Windows are 2048 consecutive
 events (stride 1024) from (a) a synthetic stream of two moving blobs plus background noise on a 346×260
 sensor and (b) the real DAVIS346 recording ``../shared/real_events/davis346_newtons_cradle`` when present.
-Before timing, both implementations are checked to give identical clouds (same seed → same points).
+Before timing, both implementations are checked to give identical clouds (same seed → same points). The
+implementations are timed in turn within every repeat (best of N each), so the ratios see the same load.
 """
 
 from __future__ import annotations
@@ -96,12 +97,17 @@ def real_stream() -> tuple[np.ndarray, ...] | None:
     return s.x, s.y, s.t, s.p
 
 
-def best_time(fn: Callable[[], object], repeats: int) -> float:
-    best = float("inf")
+def interleaved_best(timed: dict[str, tuple[Callable[[], object], int]], repeats: int) -> dict[str, float]:
+    """Best seconds per window of each ``name: (fn, windows)``, the candidates run in turn in every repeat.
+
+    Interleaving keeps the ratios fair on a loaded machine: every implementation sees the same load phases.
+    """
+    best = {name: float("inf") for name in timed}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
+        for name, (fn, windows) in timed.items():
+            t0 = time.perf_counter()
+            fn()
+            best[name] = min(best[name], (time.perf_counter() - t0) / windows)
     return best
 
 
@@ -125,11 +131,6 @@ def run(name: str, stream: tuple[np.ndarray, ...], max_windows: int, repeats: in
     checked = check_identical(x, y, t, p, starts, ends)
     active = event_clouds(x, y, t, p, starts, ends, WIDTH, HEIGHT, None).num_active
 
-    def baseline() -> None:
-        rng = np.random.default_rng(0)
-        for s, e in zip(starts, ends):
-            official_style_cloud(x[s:e], y[s:e], t[s:e], p[s:e], rng)
-
     def batched() -> None:
         event_clouds(x, y, t, p, starts, ends, WIDTH, HEIGHT, NUM_POINTS, seed=0)
 
@@ -138,14 +139,18 @@ def run(name: str, stream: tuple[np.ndarray, ...], max_windows: int, repeats: in
             event_cloud(x[s:e], y[s:e], t[s:e], p[s:e], WIDTH, HEIGHT, NUM_POINTS, seed=b)
 
     n_base = min(num, 400)
-    base_starts, base_ends = starts, ends
-    starts, ends = base_starts[:n_base], base_ends[:n_base]
-    t_base = best_time(baseline, repeats) / n_base
-    starts, ends = base_starts, base_ends
+    base_starts, base_ends = starts[:n_base], ends[:n_base]
+
+    def baseline() -> None:
+        rng = np.random.default_rng(0)
+        for s, e in zip(base_starts, base_ends):
+            official_style_cloud(x[s:e], y[s:e], t[s:e], p[s:e], rng)
+
     batched()
     per_window()  # compile / warm up
-    t_batch = best_time(batched, repeats) / num
-    t_single = best_time(per_window, repeats) / num
+    timed = {"baseline": (baseline, n_base), "batched": (batched, num), "single": (per_window, num)}
+    best = interleaved_best(timed, repeats)
+    t_base, t_batch, t_single = best["baseline"], best["batched"], best["single"]
     rows = []
     for label, sec in (
         ("baseline (official-style, per window)", t_base),
@@ -173,10 +178,11 @@ def cpu_model() -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--windows", type=int, default=2000, help="windows per data set (default 2000)")
-    ap.add_argument("--repeats", type=int, default=3, help="repeats, best is reported (default 3)")
+    ap.add_argument("--repeats", type=int, default=7, help="interleaved repeats, best reported (default 7)")
     args = ap.parse_args()
-    print(f"CPU: {cpu_model()}; threads: 1 (NUMBA_NUM_THREADS=1); python {sys.version.split()[0]}, "
-          f"numpy {np.__version__}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"CPU: {cpu_model()} ({os.cpu_count()} logical cores, load average {load:.2f}); threads: 1 "
+          f"(NUMBA_NUM_THREADS=1); python {sys.version.split()[0]}, numpy {np.__version__}")
     synthetic = synthetic_stream(WINDOW_EVENTS // 2 * (args.windows + 1))
     rows = run("synthetic", synthetic, args.windows, args.repeats)
     real = real_stream()

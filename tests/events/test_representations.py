@@ -216,3 +216,55 @@ def test_lnes_latest_wins_any_order():
     # default t_now = last event + 1 µs
     np.testing.assert_allclose(lnes(x, y, t, p, 20, 8)[1, 4, 11], 99_999 / 100_000, rtol=1e-6)
     assert not lnes(x[:0], y[:0], t[:0], p[:0], 20, 8).any()
+
+
+def test_inlined_pcg64_matches_numpy_and_advances_generators():
+    from ev2hands.events._ec_kernels import pcg64_uniform
+    from ev2hands.events.representations import _pcg_words, _seed_state
+
+    for seed in (0, 1, 2**40 + 3):
+        words = _pcg_words(*_seed_state(seed))
+        np.testing.assert_array_equal(pcg64_uniform(words, 3000), np.random.default_rng(seed).random(3000))
+    x, y, t, p = random_events(6000, spread=50)
+    starts, ends, _ = count_window_bounds(t, 1024, 1024)
+    ragged = event_clouds(x, y, t, p, starts, ends, W, H, num_points=None)
+    for make in (lambda: np.random.default_rng(5), lambda: np.random.Generator(np.random.MT19937(5))):
+        rng, twin = make(), make()
+        res = event_clouds(x, y, t, p, starts, ends, W, H, num_points=300, seed=rng)
+        u = twin.random((len(starts), 300))
+        for b in range(len(starts)):
+            full = ragged.points[ragged.offsets[b] : ragged.offsets[b + 1]]
+            np.testing.assert_array_equal(res.points[b], full[np.floor(u[b] * len(full)).astype(np.int64)])
+        np.testing.assert_array_equal(rng.random(7), twin.random(7))  # advanced by exactly B*M draws
+
+
+@pytest.mark.parametrize("width, height", [(1, 1), (7, 5), (1280, 720)])
+def test_event_cloud_any_sensor_size_equals_reference(width, height):
+    rng = np.random.default_rng(4)
+    n = 1500
+    x = rng.integers(0, width, n).astype(np.uint16)
+    y = rng.integers(0, height, n).astype(np.uint16)
+    t = np.sort(rng.integers(0, 3000, n)).astype(np.int64)
+    p = rng.choice(np.array([-1, 1], np.int8), n)
+    cloud = event_cloud(x, y, t, p, width, height, num_points=None)
+    pid = y.astype(np.int64) * width + x
+    uniq, inv, cnt = np.unique(pid, return_inverse=True, return_counts=True)
+    tmean = np.bincount(inv, weights=(t - t[0]).astype(np.float64)) / cnt
+    pos = np.bincount(inv, weights=(p > 0).astype(np.float64))
+    span = tmean.max() - tmean.min()
+    tn = 2 * (tmean - tmean.min()) / span - 1 if span > 0 else np.zeros_like(tmean)
+    ref = np.stack([2 * (uniq % width) / width - 1, 2 * (uniq // width) / height - 1, tn, pos, cnt - pos], 1)
+    np.testing.assert_allclose(cloud, ref.astype(np.float32), atol=1e-6)
+
+
+def test_out_of_sensor_events_checked_inside_windows_only():
+    x, y, t, p = random_events(3000)
+    bad_y = y.copy()
+    bad_y[2500] = H
+    with pytest.raises(ValueError, match=r"'y' must lie in \[0, 260\), got range \[\d+, 260\]"):
+        event_clouds(x, bad_y, t, p, np.array([0, 2048]), np.array([1024, 3000]), W, H)
+    with pytest.raises(ValueError, match="'y' must lie in"):
+        event_clouds(x, bad_y, t, p, np.array([2048]), np.array([3000]), W, H, num_points=None)
+    ok = event_clouds(x, bad_y, t, p, np.array([0, 1000]), np.array([1024, 2048]), W, H, num_points=64)
+    ref = event_clouds(x, y, t, p, np.array([0, 1000]), np.array([1024, 2048]), W, H, num_points=64)
+    np.testing.assert_array_equal(ok.points, ref.points)  # the bad event lies in no window
