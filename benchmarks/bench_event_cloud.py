@@ -1,12 +1,14 @@
-"""Event-cloud (EC) building speed: ev2hands.events vs a per-window implementation of the official algorithm.
+"""Event-cloud (EC) building speed: ev2hands.events vs per-window implementations of the official algorithm.
 
 Run: ``.venv/bin/python benchmarks/bench_event_cloud.py [--windows 2000] [--repeats 7]``
 
 One core (``NUMBA_NUM_THREADS=1``, BLAS/OpenMP threads 1, torch not imported). Windows are 2048 consecutive
 events (stride 1024) from (a) a synthetic stream of two moving blobs plus background noise on a 346×260
 sensor and (b) the real DAVIS346 recording ``../shared/real_events/davis346_newtons_cradle`` when present.
-Before timing, both implementations are checked to give identical clouds (same seed → same points). The
-implementations are timed in turn within every repeat (best of N each), so the ratios see the same load.
+Two baselines: ``official_cloud`` performs every step of the official sample (four ``np.add.at`` grids, sort
+by mean time, ``rng.choice``), ``official_style_cloud`` is a leaner numpy version of the same aggregation,
+checked before timing to give clouds identical to ev2hands' (same seed → same points). All implementations
+are timed in turn within every repeat (best of N each), so the ratios see the same load.
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ for _var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MK
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
-import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
@@ -25,6 +26,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from _machine import cpu_model  # noqa: E402  (same folder, run as a script)
 from ev2hands.events.representations import event_cloud, event_clouds  # noqa: E402
 from ev2hands.events.windows import count_window_bounds  # noqa: E402
 
@@ -66,6 +68,38 @@ def official_style_cloud(
         tmin, tmax = points[:, 2].min(), points[:, 2].max()
     points[:, 0] = 2.0 * points[:, 0] / WIDTH - 1.0
     points[:, 1] = 2.0 * points[:, 1] / HEIGHT - 1.0
+    points[:, 2] = 2.0 * (points[:, 2] - tmin) / (tmax - tmin) - 1.0 if tmax > tmin else 0.0
+    return points.astype(np.float32)
+
+
+def official_cloud(
+    x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, rng: np.random.Generator,
+    num_points: int = NUM_POINTS,
+) -> np.ndarray:
+    """Baseline: every step of the official ERPC sample (ev2hands_official.md §2), one window at a time.
+
+    Time in ms; ``np.add.at`` on four H×W grids (time sum, event count, positive count, negative count);
+    ``nonzero``; mean time; points sorted by mean time and shifted to start at 0; ``rng.choice`` with
+    replacement to M; x, y divided by W, H to [-1, 1]; min-max t to [-1, 1] after resampling.
+    """
+    t_ms = t * 1e-3
+    tsum = np.zeros((HEIGHT, WIDTH))
+    count = np.zeros((HEIGHT, WIDTH))
+    pos = np.zeros((HEIGHT, WIDTH))
+    neg = np.zeros((HEIGHT, WIDTH))
+    yi, xi = y.astype(np.int64), x.astype(np.int64)
+    np.add.at(tsum, (yi, xi), t_ms)
+    np.add.at(count, (yi, xi), 1)
+    np.add.at(pos, (yi, xi), p == 1)
+    np.add.at(neg, (yi, xi), p != 1)
+    py, px = np.nonzero(count)
+    points = np.stack([px, py, tsum[py, px] / count[py, px], pos[py, px], neg[py, px]], axis=1)
+    points = points[np.argsort(points[:, 2], kind="stable")]
+    points[:, 2] -= points[0, 2]
+    points = points[rng.choice(len(points), num_points, replace=True)]
+    points[:, 0] = 2.0 * points[:, 0] / WIDTH - 1.0
+    points[:, 1] = 2.0 * points[:, 1] / HEIGHT - 1.0
+    tmin, tmax = points[:, 2].min(), points[:, 2].max()
     points[:, 2] = 2.0 * (points[:, 2] - tmin) / (tmax - tmin) - 1.0 if tmax > tmin else 0.0
     return points.astype(np.float32)
 
@@ -146,33 +180,35 @@ def run(name: str, stream: tuple[np.ndarray, ...], max_windows: int, repeats: in
         for s, e in zip(base_starts, base_ends):
             official_style_cloud(x[s:e], y[s:e], t[s:e], p[s:e], rng)
 
+    def official() -> None:
+        rng = np.random.default_rng(0)
+        for s, e in zip(base_starts, base_ends):
+            official_cloud(x[s:e], y[s:e], t[s:e], p[s:e], rng)
+
     batched()
     per_window()  # compile / warm up
-    timed = {"baseline": (baseline, n_base), "batched": (batched, num), "single": (per_window, num)}
+    timed = {
+        "official": (official, n_base),
+        "baseline": (baseline, n_base),
+        "batched": (batched, num),
+        "single": (per_window, num),
+    }
     best = interleaved_best(timed, repeats)
-    t_base, t_batch, t_single = best["baseline"], best["batched"], best["single"]
+    t_official, t_base = best["official"], best["baseline"]
+    t_batch, t_single = best["batched"], best["single"]
     rows = []
     for label, sec in (
-        ("baseline (official-style, per window)", t_base),
+        ("official algorithm, every step, per window", t_official),
+        ("lean numpy baseline, per window", t_base),
         ("ev2hands event_clouds (batched)", t_batch),
         ("ev2hands event_cloud (one call/window)", t_single),
     ):
-        rows.append((name, label, 1.0 / sec, WINDOW_EVENTS / sec / 1e6, t_base / sec))
+        rows.append((name, label, 1.0 / sec, WINDOW_EVENTS / sec / 1e6, t_official / sec, t_base / sec))
     print(
         f"[{name}] {num} windows of {WINDOW_EVENTS} events, mean active pixels {active.mean():.0f}, "
         f"identical clouds checked on {checked} windows"
     )
     return rows
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def main() -> None:
@@ -189,12 +225,13 @@ def main() -> None:
     if real is not None:
         rows += run("real DAVIS346", real, args.windows, args.repeats)
     print(
-        f"\n{'data':<14} {'implementation':<40} {'windows/s':>11} {'M events/s':>11} {'× baseline':>11} "
-        f"{'× 530 w/s':>10}"
+        f"\n{'data':<14} {'implementation':<44} {'windows/s':>10} {'M ev/s':>7} {'× official':>10} "
+        f"{'× lean':>7} {'× 530 w/s':>9}"
     )
-    for data, label, wps, meps, ratio in rows:
+    for data, label, wps, meps, ratio_official, ratio_lean in rows:
         print(
-            f"{data:<14} {label:<40} {wps:>11.0f} {meps:>11.2f} {ratio:>11.1f} {wps / REFERENCE_WPS:>10.1f}"
+            f"{data:<14} {label:<44} {wps:>10.0f} {meps:>7.2f} {ratio_official:>10.1f} {ratio_lean:>7.1f} "
+            f"{wps / REFERENCE_WPS:>9.1f}"
         )
 
 
