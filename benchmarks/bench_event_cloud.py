@@ -37,8 +37,13 @@ REAL_FILE = REAL_DIR / "davis346_newtons_cradle" / "demo-01.aedat4"
 
 
 def official_style_cloud(
-    x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, rng: np.random.Generator,
-    num_points: int = NUM_POINTS, normalize_after_sampling: bool = True,
+    x: np.ndarray,
+    y: np.ndarray,
+    t: np.ndarray,
+    p: np.ndarray,
+    rng: np.random.Generator,
+    num_points: int = NUM_POINTS,
+    normalize_after_sampling: bool = True,
 ) -> np.ndarray:
     """Baseline: the official ERPC algorithm written straightforwardly for one window.
 
@@ -73,7 +78,11 @@ def official_style_cloud(
 
 
 def official_cloud(
-    x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, rng: np.random.Generator,
+    x: np.ndarray,
+    y: np.ndarray,
+    t: np.ndarray,
+    p: np.ndarray,
+    rng: np.random.Generator,
     num_points: int = NUM_POINTS,
 ) -> np.ndarray:
     """Baseline: every step of the official ERPC sample (ev2hands_official.md §2), one window at a time.
@@ -217,8 +226,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=7, help="interleaved repeats, best reported (default 7)")
     args = ap.parse_args()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"CPU: {cpu_model()} ({os.cpu_count()} logical cores, load average {load:.2f}); threads: 1 "
-          f"(NUMBA_NUM_THREADS=1); python {sys.version.split()[0]}, numpy {np.__version__}")
+    print(
+        f"CPU: {cpu_model()} ({os.cpu_count()} logical cores, load average {load:.2f}); threads: 1 "
+        f"(NUMBA_NUM_THREADS=1); python {sys.version.split()[0]}, numpy {np.__version__}"
+    )
     synthetic = synthetic_stream(WINDOW_EVENTS // 2 * (args.windows + 1))
     rows = run("synthetic", synthetic, args.windows, args.repeats)
     real = real_stream()

@@ -30,7 +30,6 @@ PAPER_EVENTS = 3.12e8
 GOAL_HOURS = 12.0
 
 
-
 def bench_render(frames: int, distractors: bool) -> dict[str, float]:
     """Scene.render frames/s (rasterize + fused shading) on a palm wave, geometry precomputed."""
     import torch

@@ -25,7 +25,12 @@ def window(n: int = 20_000, seed: int = 0) -> EventStream:
     rng = np.random.default_rng(seed)
     t = np.sort(rng.integers(1_000_000, 1_002_000, n))
     return EventStream.from_arrays(
-        rng.integers(0, W, n), rng.integers(0, H, n), t, rng.choice([-1, 1], n), W, H,
+        rng.integers(0, W, n),
+        rng.integers(0, H, n),
+        t,
+        rng.choice([-1, 1], n),
+        W,
+        H,
         label=rng.integers(0, 3, n),
     )
 
@@ -154,7 +159,10 @@ def test_composed_apply_is_deterministic_and_changes_data():
     s = window(5000)
     snap = snapshot(s)
     aug = EventAugmentation(
-        noise_fraction=0.05, position_jitter_px=1, time_jitter_us=50, polarity_swap_prob=0.1,
+        noise_fraction=0.05,
+        position_jitter_px=1,
+        time_jitter_us=50,
+        polarity_swap_prob=0.1,
         dropout_prob=0.1,
     )
     a = aug.apply(s, np.random.default_rng(9))

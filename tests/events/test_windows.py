@@ -24,7 +24,12 @@ def make_stream(n: int = 20_000, seed: int = 0, gap: tuple[int, int] | None = No
     if gap is not None:  # a silent stretch: no events in [gap[0], gap[1]) relative to t[0]
         t = np.where(t - t[0] >= gap[0], t + (gap[1] - gap[0]), t)
     return EventStream.from_arrays(
-        rng.integers(0, 346, n), rng.integers(0, 260, n), t, rng.choice([-1, 1], n), 346, 260,
+        rng.integers(0, 346, n),
+        rng.integers(0, 260, n),
+        t,
+        rng.choice([-1, 1], n),
+        346,
+        260,
         label=rng.integers(0, 3, n),
     )
 

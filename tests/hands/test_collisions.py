@@ -27,8 +27,9 @@ def _shift(vertices: np.ndarray, *offset: float) -> np.ndarray:
 
 
 def _pairs(vertices_list: list[np.ndarray], faces_list: list[np.ndarray], **kwargs) -> set[tuple[int, int]]:
-    vertices, faces = fuse_meshes([torch.as_tensor(v)[None] for v in vertices_list],
-                                  [torch.as_tensor(f) for f in faces_list])
+    vertices, faces = fuse_meshes(
+        [torch.as_tensor(v)[None] for v in vertices_list], [torch.as_tensor(f) for f in faces_list]
+    )
     result = find_collisions(vertices, faces, **kwargs)[0]
     reference = find_collisions_bruteforce(vertices, faces, **kwargs)[0]
     assert torch.equal(result, reference)
@@ -38,8 +39,9 @@ def _pairs(vertices_list: list[np.ndarray], faces_list: list[np.ndarray], **kwar
 
 def _fcl_pairs(mesh_a: trimesh.Trimesh, mesh_b: trimesh.Trimesh) -> set[tuple[int, int]]:
     """Contact face pairs between two meshes from python-fcl (the engine behind trimesh.collision)."""
-    objects = [fcl.CollisionObject(trimesh.collision.mesh_to_BVH(m), fcl.Transform())
-               for m in (mesh_a, mesh_b)]
+    objects = [
+        fcl.CollisionObject(trimesh.collision.mesh_to_BVH(m), fcl.Transform()) for m in (mesh_a, mesh_b)
+    ]
     request = fcl.CollisionRequest(num_max_contacts=1_000_000, enable_contact=True)
     result = fcl.CollisionResult()
     fcl.collide(objects[0], objects[1], request, result)
@@ -89,8 +91,9 @@ def test_touching_tetrahedra_semantics():
     mirrored_faces = TET_FACES[:, ::-1].copy()
     # Different meshes sharing the base triangle position: every face pair shares a vertex position.
     assert _pairs([TET_VERTICES, mirrored], [TET_FACES, mirrored_faces]) == set()
-    touching = _pairs([TET_VERTICES, mirrored], [TET_FACES, mirrored_faces],
-                      touching_counts_as_collision=True)
+    touching = _pairs(
+        [TET_VERTICES, mirrored], [TET_FACES, mirrored_faces], touching_counts_as_collision=True
+    )
     assert touching == {(i, j) for i in range(4) for j in range(4, 8)}
 
 
@@ -195,9 +198,10 @@ def test_agrees_with_fcl_on_random_rigid_placements():
     for _ in range(6):
         placed_a = mesh_a.copy().apply_transform(_random_rigid(rng, 0.01))
         placed_b = mesh_b.copy().apply_transform(_random_rigid(rng, 0.02))
-        vertices, faces = fuse_meshes([torch.as_tensor(placed_a.vertices)[None],
-                                       torch.as_tensor(placed_b.vertices)[None]],
-                                      [placed_a.faces, placed_b.faces])
+        vertices, faces = fuse_meshes(
+            [torch.as_tensor(placed_a.vertices)[None], torch.as_tensor(placed_b.vertices)[None]],
+            [placed_a.faces, placed_b.faces],
+        )
         ours = _inter_pairs(find_collisions(vertices, faces)[0], num_faces_a)
         assert ours == _fcl_pairs(placed_a, placed_b)
         total += len(ours)
@@ -220,11 +224,12 @@ def test_batched_samples_are_independent_and_match_bruteforce():
         reference = find_collisions_bruteforce(vertices, faces, touching_counts_as_collision=touching)
         assert len(batched) == 4
         for b in range(4):
-            alone = find_collisions(vertices[b:b + 1], faces, touching_counts_as_collision=touching)[0]
+            alone = find_collisions(vertices[b : b + 1], faces, touching_counts_as_collision=touching)[0]
             assert torch.equal(batched[b], alone)
             assert torch.equal(batched[b], reference[b])
-            swept = find_collisions(vertices[b:b + 1], faces, touching_counts_as_collision=touching,
-                                    broad_phase="sweep")[0]
+            swept = find_collisions(
+                vertices[b : b + 1], faces, touching_counts_as_collision=touching, broad_phase="sweep"
+            )[0]
             assert torch.equal(swept, reference[b])
             assert batched[b].dtype == torch.int64
             assert bool((batched[b][:, 0] < batched[b][:, 1]).all())
@@ -237,7 +242,7 @@ def test_numpy_float32_input_and_fuse_hands_offsets():
     right = left + np.array([0.06, 0.0, 0.0], dtype=np.float32)
     vertices, faces = fuse_hands(left, right, sphere.faces, sphere.faces)
     assert vertices.shape == (1, 2 * len(sphere.vertices), 3)
-    assert int(faces[len(sphere.faces):].min()) == len(sphere.vertices)
+    assert int(faces[len(sphere.faces) :].min()) == len(sphere.vertices)
     pairs = find_collisions(vertices.numpy(), faces.numpy())
     assert isinstance(pairs[0], torch.Tensor) and pairs[0].device.type == "cpu"
     assert pairs[0].shape[0] > 0
@@ -287,8 +292,12 @@ def hand_meshes() -> dict[str, tuple[np.ndarray, np.ndarray]]:
     meshes = {}
     for side in ("left", "right"):
         model = load_hand_model(side, num_pca_comps=6)
-        output = model(global_orient=torch.zeros(1, 3), hand_pose=torch.full((1, 6), 0.3),
-                       betas=torch.zeros(1, 10), transl=torch.zeros(1, 3))
+        output = model(
+            global_orient=torch.zeros(1, 3),
+            hand_pose=torch.full((1, 6), 0.3),
+            betas=torch.zeros(1, 10),
+            transl=torch.zeros(1, 3),
+        )
         meshes[side] = (output.vertices[0].detach().double().numpy(), np.asarray(model.faces))
     return meshes
 
@@ -317,12 +326,15 @@ def test_two_hands_agree_with_fcl_on_random_rigid_placements(hand_meshes):
     total = 0
     for _ in range(5):
         placed = []
-        for vertices, faces, spread in ((left_vertices, left_faces, 0.0),
-                                        (right_vertices, right_faces, 0.02)):
+        for vertices, faces, spread in (
+            (left_vertices, left_faces, 0.0),
+            (right_vertices, right_faces, 0.02),
+        ):
             centred = trimesh.Trimesh(vertices - vertices.mean(0), faces, process=False)
             placed.append(centred.apply_transform(_random_rigid(rng, spread)))
-        fused, fused_faces = fuse_hands(placed[0].vertices[None], placed[1].vertices[None],
-                                        placed[0].faces, placed[1].faces)
+        fused, fused_faces = fuse_hands(
+            placed[0].vertices[None], placed[1].vertices[None], placed[0].faces, placed[1].faces
+        )
         ours = _inter_pairs(find_collisions(fused, fused_faces)[0], len(left_faces))
         assert ours == _fcl_pairs(placed[0], placed[1])
         total += len(ours)
@@ -334,8 +346,9 @@ def test_grid_handles_mixed_triangle_sizes_far_from_origin():
     big = np.array([[-1.0, -1.0, 0.01], [1.0, -1.0, 0.0], [0.0, 1.5, -0.01]])  # cuts the sphere
     far = np.array([1000.0, -500.0, 250.0])
     vertices = [np.asarray(sphere.vertices) + far, big + far]
-    fused, faces = fuse_meshes([torch.as_tensor(v)[None] for v in vertices],
-                               [sphere.faces, np.array([[0, 1, 2]])])
+    fused, faces = fuse_meshes(
+        [torch.as_tensor(v)[None] for v in vertices], [sphere.faces, np.array([[0, 1, 2]])]
+    )
     pairs = find_collisions(fused, faces)[0]
     assert pairs.shape[0] > 20 and bool((pairs[:, 1] == len(sphere.faces)).all())
     assert torch.equal(pairs, find_collisions_bruteforce(fused, faces)[0])

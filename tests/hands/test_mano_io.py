@@ -116,8 +116,12 @@ def test_damaged_cache_is_rebuilt_with_a_warning(chumpy_mano_dir: Path, tmp_path
         arrays["v_template"] = arrays["v_template"][:-1]
         np.savez(path, **arrays)
     else:
-        payload = {"truncated": intact[: len(intact) // 2], "empty": b"", "garbage": b"not a cache",
-                   "zip_header_only": b"PK\x03\x04" + bytes(64)}[damage]
+        payload = {
+            "truncated": intact[: len(intact) // 2],
+            "empty": b"",
+            "garbage": b"not a cache",
+            "zip_header_only": b"PK\x03\x04" + bytes(64),
+        }[damage]
         path.write_bytes(payload)
     with pytest.warns(UserWarning, match=r"ignoring damaged MANO cache .*mano_left_.*\.npz"):
         rebuilt = load_mano_params("left", chumpy_mano_dir, cache_dir=cache)
@@ -202,8 +206,10 @@ def test_pickle_that_is_not_a_dict_or_holds_unknown_chumpy(tmp_path: Path) -> No
     with pytest.raises(ValueError, match=r"MANO_RIGHT.pkl: expected a pickled dict of MANO arrays, got list"):
         read_mano_pickle(path)
     # A chumpy node we cannot evaluate without chumpy (a product): refused, naming the key.
-    payload = (b"\x80\x02}q\x00X\n\x00\x00\x00v_templateq\x01cchumpy.ch_ops\nmultiply\nq\x02)\x81q\x03}"
-               b"q\x04X\x01\x00\x00\x00bq\x05K\x02sbs.")
+    payload = (
+        b"\x80\x02}q\x00X\n\x00\x00\x00v_templateq\x01cchumpy.ch_ops\nmultiply\nq\x02)\x81q\x03}"
+        b"q\x04X\x01\x00\x00\x00bq\x05K\x02sbs."
+    )
     path.write_bytes(payload)
     with pytest.raises(ValueError, match=r"key 'v_template' holds an unsupported chumpy multiply object"):
         read_mano_pickle(path)

@@ -55,8 +55,9 @@ def test_conic_field_profile():
     radius = torch.tensor(0.01, dtype=torch.float64)
 
     def field(points: list[list[float]], **kwargs) -> np.ndarray:
-        return conic_distance_field(torch.tensor(points, dtype=torch.float64), normal, centre, radius, sigma,
-                                    **kwargs).numpy()
+        return conic_distance_field(
+            torch.tensor(points, dtype=torch.float64), normal, centre, radius, sigma, **kwargs
+        ).numpy()
 
     def quadratic(h: float) -> float:
         return -(1 - 2 * sigma) / (4 * sigma**2) * h**2 - h / (2 * sigma) + (3 - 2 * sigma) / 4
@@ -93,7 +94,7 @@ def test_each_sample_uses_its_own_vertices(sphere):
     losses = loss_fn(vertices, faces)
     assert losses[0] == 0.0 and losses[1] > losses[2] > 0.0
     for b in range(3):
-        torch.testing.assert_close(losses[b:b + 1], loss_fn(vertices[b:b + 1], faces))
+        torch.testing.assert_close(losses[b : b + 1], loss_fn(vertices[b : b + 1], faces))
     swapped = loss_fn(vertices.flip(0), faces)
     torch.testing.assert_close(swapped, losses.flip(0))
     # Precomputed pairs give the same result.
@@ -181,8 +182,10 @@ def test_collision_percentage_definitions_and_close_frame_rule(sphere):
     np.testing.assert_allclose(stats.triangles_percent, expected_tris)
     assert stats.pairs_percent[0] > stats.pairs_percent[1] > 0 and stats.pairs_percent[2] == 0
     assert (stats.triangles_percent[:2] <= 2 * stats.pairs_percent[:2]).all()
-    brute = [np.linalg.norm(left[b].numpy()[:, None] - right[b].numpy()[None], axis=-1).min()
-             for b in range(len(offsets))]
+    brute = [
+        np.linalg.norm(left[b].numpy()[:, None] - right[b].numpy()[None], axis=-1).min()
+        for b in range(len(offsets))
+    ]
     np.testing.assert_allclose(stats.hand_distance_m, brute)
     assert stats.close.tolist() == [True, True, True, False]
     assert stats.mean_pairs_percent == pytest.approx(expected_pairs[:3].mean())
@@ -217,16 +220,22 @@ def _clap(hand_models, height: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor
     """
     batch = height.shape[0]
     zeros = lambda n: torch.zeros(batch, n, dtype=torch.float64)  # noqa: E731
-    rest = {side: model(global_orient=zeros(3)[:1], hand_pose=zeros(6)[:1], betas=zeros(10)[:1],
-                        transl=zeros(3)[:1]).joints[0, 0] for side, model in hand_models.items()}
+    rest = {
+        side: model(
+            global_orient=zeros(3)[:1], hand_pose=zeros(6)[:1], betas=zeros(10)[:1], transl=zeros(3)[:1]
+        ).joints[0, 0]
+        for side, model in hand_models.items()
+    }
     wrist_offset = rest["left"] - rest["right"]
     transl = wrist_offset * torch.tensor([1.0, 0.0, 1.0], dtype=torch.float64) + zeros(3)
     transl = transl + height[:, None] * torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64)
     left_orient = torch.tensor([[0.0, 0.0, math.pi]], dtype=torch.float64).expand(batch, -1)
-    left = hand_models["left"](global_orient=left_orient, hand_pose=zeros(6), betas=zeros(10),
-                               transl=zeros(3)).vertices
-    right = hand_models["right"](global_orient=zeros(3), hand_pose=zeros(6), betas=zeros(10),
-                                 transl=transl).vertices
+    left = hand_models["left"](
+        global_orient=left_orient, hand_pose=zeros(6), betas=zeros(10), transl=zeros(3)
+    ).vertices
+    right = hand_models["right"](
+        global_orient=zeros(3), hand_pose=zeros(6), betas=zeros(10), transl=transl
+    ).vertices
     faces = torch.cat([hand_models["left"].faces, hand_models["right"].faces + left.shape[1]])
     return left, right, faces
 
@@ -294,8 +303,9 @@ def test_float32_and_numpy_inputs(sphere):
     assert loss32.dtype == torch.float32
     torch.testing.assert_close(loss32.double(), loss64, rtol=1e-3, atol=1e-9)
     half = len(sphere.vertices)
-    from_numpy = collision_percentage(vertices[:, :half].numpy(), vertices[:, half:].numpy(),
-                                      sphere.faces, sphere.faces)
+    from_numpy = collision_percentage(
+        vertices[:, :half].numpy(), vertices[:, half:].numpy(), sphere.faces, sphere.faces
+    )
     from_torch = collision_percentage(vertices[:, :half], vertices[:, half:], sphere.faces, sphere.faces)
     np.testing.assert_array_equal(from_numpy.num_pairs, from_torch.num_pairs)
     assert from_numpy.num_pairs[0] > 0 and from_numpy.num_pairs[1] == 0

@@ -50,7 +50,16 @@ def encode_window(
     point_labels = None
     if representation == "ec":
         out = reps.event_cloud(
-            x, y, t, p, width, height, num_points=num_points, counts=counts, seed=seed, labels=labels,
+            x,
+            y,
+            t,
+            p,
+            width,
+            height,
+            num_points=num_points,
+            counts=counts,
+            seed=seed,
+            labels=labels,
             label_rule=label_rule,
         )
         events, point_labels = out if labels is not None else (out, None)

@@ -161,9 +161,7 @@ class SyntheticEventsDataset(WindowDataset):
         self.num_pca_comps = int(self.manifest.get("hand_model", {}).get("num_pca_comps", 0)) or None
         self.shards: list[_ShardInfo] = []
         parts: list[WindowIndex] = []
-        for number, name in enumerate(
-            progress(files, f"indexing {split} windows", "shard", show_progress)
-        ):
+        for number, name in enumerate(progress(files, f"indexing {split} windows", "shard", show_progress)):
             info, part = self._index_shard(
                 number, name, window, window_us, stride_us, min_events, count, count_stride
             )

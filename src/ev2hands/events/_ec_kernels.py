@@ -87,8 +87,25 @@ def _scratch(longest, lo_bits, num_pixels):
 
 @njit(cache=True, nogil=True)
 def _window_points(
-    x, y, t, p, label, has_label, majority, s, e, width, height, lo_bits, normalized_counts, use_t_window,
-    t_lo, t_hi, scratch, feat, point_label,
+    x,
+    y,
+    t,
+    p,
+    label,
+    has_label,
+    majority,
+    s,
+    e,
+    width,
+    height,
+    lo_bits,
+    normalized_counts,
+    use_t_window,
+    t_lo,
+    t_hi,
+    scratch,
+    feat,
+    point_label,
 ):
     """Aggregate events ``[s, e)`` into ``feat[:K]`` (raster order, normalised) and ``point_label[:K]``.
 
@@ -215,8 +232,22 @@ def _window_points(
 
 @njit(cache=True, nogil=True)
 def ec_ragged(
-    x, y, t, p, label, has_label, majority, starts, ends, width, height, lo_bits, normalized_counts,
-    use_t_window, t_lo, t_hi,
+    x,
+    y,
+    t,
+    p,
+    label,
+    has_label,
+    majority,
+    starts,
+    ends,
+    width,
+    height,
+    lo_bits,
+    normalized_counts,
+    use_t_window,
+    t_lo,
+    t_hi,
 ):
     """Every window's active pixels: ``(feat (R,5) float32, point_label (R,) uint8, offsets (B+1,), bad)``.
 
@@ -237,8 +268,24 @@ def ec_ragged(
     row = 0
     for b in range(num_windows):
         k = _window_points(
-            x, y, t, p, label, has_label, majority, starts[b], ends[b], width, height, lo_bits,
-            normalized_counts, use_t_window, t_lo[b], t_hi[b], sc, feat[row:],
+            x,
+            y,
+            t,
+            p,
+            label,
+            has_label,
+            majority,
+            starts[b],
+            ends[b],
+            width,
+            height,
+            lo_bits,
+            normalized_counts,
+            use_t_window,
+            t_lo[b],
+            t_hi[b],
+            sc,
+            feat[row:],
             point_label[row:] if has_label else point_label,
         )
         if k < 0:
@@ -250,8 +297,25 @@ def ec_ragged(
 
 @njit(cache=True, nogil=True)
 def _sampled(
-    x, y, t, p, label, has_label, majority, starts, ends, width, height, lo_bits, normalized_counts,
-    use_t_window, t_lo, t_hi, num_points, pcg_state, rng,
+    x,
+    y,
+    t,
+    p,
+    label,
+    has_label,
+    majority,
+    starts,
+    ends,
+    width,
+    height,
+    lo_bits,
+    normalized_counts,
+    use_t_window,
+    t_lo,
+    t_hi,
+    num_points,
+    pcg_state,
+    rng,
 ):
     num_windows = starts.shape[0]
     longest = 0
@@ -269,8 +333,25 @@ def _sampled(
     inc_lo = pcg_state[3]
     for b in range(num_windows):
         k = _window_points(
-            x, y, t, p, label, has_label, majority, starts[b], ends[b], width, height, lo_bits,
-            normalized_counts, use_t_window, t_lo[b], t_hi[b], sc, feat, point_label,
+            x,
+            y,
+            t,
+            p,
+            label,
+            has_label,
+            majority,
+            starts[b],
+            ends[b],
+            width,
+            height,
+            lo_bits,
+            normalized_counts,
+            use_t_window,
+            t_lo[b],
+            t_hi[b],
+            sc,
+            feat,
+            point_label,
         )
         if k < 0:
             return points, labels, num_active, b
@@ -304,8 +385,24 @@ def _sampled(
 
 @njit(cache=True, nogil=True)
 def ec_sampled_pcg(
-    x, y, t, p, label, has_label, majority, starts, ends, width, height, lo_bits, normalized_counts,
-    use_t_window, t_lo, t_hi, num_points, pcg_state,
+    x,
+    y,
+    t,
+    p,
+    label,
+    has_label,
+    majority,
+    starts,
+    ends,
+    width,
+    height,
+    lo_bits,
+    normalized_counts,
+    use_t_window,
+    t_lo,
+    t_hi,
+    num_points,
+    pcg_state,
 ):
     """Every window resampled to ``num_points`` rows ``floor(u*K)``, ``u`` from the PCG64 ``pcg_state``.
 
@@ -316,18 +413,68 @@ def ec_sampled_pcg(
     :func:`ec_ragged`.
     """
     return _sampled(
-        x, y, t, p, label, has_label, majority, starts, ends, width, height, lo_bits, normalized_counts,
-        use_t_window, t_lo, t_hi, num_points, pcg_state, None,
+        x,
+        y,
+        t,
+        p,
+        label,
+        has_label,
+        majority,
+        starts,
+        ends,
+        width,
+        height,
+        lo_bits,
+        normalized_counts,
+        use_t_window,
+        t_lo,
+        t_hi,
+        num_points,
+        pcg_state,
+        None,
     )
 
 
 @njit(cache=True, nogil=True)
 def ec_sampled_rng(
-    x, y, t, p, label, has_label, majority, starts, ends, width, height, lo_bits, normalized_counts,
-    use_t_window, t_lo, t_hi, num_points, rng,
+    x,
+    y,
+    t,
+    p,
+    label,
+    has_label,
+    majority,
+    starts,
+    ends,
+    width,
+    height,
+    lo_bits,
+    normalized_counts,
+    use_t_window,
+    t_lo,
+    t_hi,
+    num_points,
+    rng,
 ):
     """As :func:`ec_sampled_pcg`, with ``u`` from ``rng.random()`` (any ``np.random.Generator``)."""
     return _sampled(
-        x, y, t, p, label, has_label, majority, starts, ends, width, height, lo_bits, normalized_counts,
-        use_t_window, t_lo, t_hi, num_points, np.zeros(4, np.uint64), rng,
+        x,
+        y,
+        t,
+        p,
+        label,
+        has_label,
+        majority,
+        starts,
+        ends,
+        width,
+        height,
+        lo_bits,
+        normalized_counts,
+        use_t_window,
+        t_lo,
+        t_hi,
+        num_points,
+        np.zeros(4, np.uint64),
+        rng,
     )

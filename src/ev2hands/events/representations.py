@@ -93,8 +93,14 @@ def _check_range(x: np.ndarray, y: np.ndarray, width: int, height: int) -> None:
 
 
 def _check_events(
-    x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, width: int, height: int,
-    labels: np.ndarray | None, check_range: bool = True,
+    x: np.ndarray,
+    y: np.ndarray,
+    t: np.ndarray,
+    p: np.ndarray,
+    width: int,
+    height: int,
+    labels: np.ndarray | None,
+    check_range: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     if int(width) <= 0 or int(height) <= 0:
         raise ValueError(f"width and height must be positive, got {width} x {height}")
@@ -179,9 +185,20 @@ def event_clouds(
 
 
 def _clouds(
-    x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, starts: np.ndarray, ends: np.ndarray,
-    width: int, height: int, num_points: int | None, counts: str, seed: SeedLike,
-    labels: np.ndarray | None, t_windows: np.ndarray | None, label_rule: str,
+    x: np.ndarray,
+    y: np.ndarray,
+    t: np.ndarray,
+    p: np.ndarray,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    width: int,
+    height: int,
+    num_points: int | None,
+    counts: str,
+    seed: SeedLike,
+    labels: np.ndarray | None,
+    t_windows: np.ndarray | None,
+    label_rule: str,
 ) -> EventClouds:
     """:func:`event_clouds` for valid int64 window bounds (coordinates are checked by the kernel)."""
     if counts not in _COUNTS:
@@ -204,8 +221,22 @@ def _clouds(
     else:
         t_lo = t_hi = starts
     args = (
-        x, y, t_arr, p_arr, lab if has_label else _NO_LABELS, has_label, majority, starts, ends, width,
-        height, digit_bits(width * height), counts == "normalized", t_windows is not None, t_lo, t_hi,
+        x,
+        y,
+        t_arr,
+        p_arr,
+        lab if has_label else _NO_LABELS,
+        has_label,
+        majority,
+        starts,
+        ends,
+        width,
+        height,
+        digit_bits(width * height),
+        counts == "normalized",
+        t_windows is not None,
+        t_lo,
+        t_hi,
     )
     if num_points is None:
         feat, point_label, offsets, bad = ec_ragged(*args)
@@ -254,7 +285,19 @@ def event_cloud(
         raise ValueError("event_cloud: the window holds no events (skip empty windows, e.g. skip_empty=True)")
     tw = None if t_window is None else np.asarray([t_window], np.int64)
     res = _clouds(
-        x, y, t, p, _ONE_START, np.full(1, n, np.int64), width, height, num_points, counts, seed, labels, tw,
+        x,
+        y,
+        t,
+        p,
+        _ONE_START,
+        np.full(1, n, np.int64),
+        width,
+        height,
+        num_points,
+        counts,
+        seed,
+        labels,
+        tw,
         label_rule,
     )
     cloud = res.points if num_points is None else res.points[0]

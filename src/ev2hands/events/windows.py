@@ -190,8 +190,10 @@ class _Buffer:
                 f"event timestamps must be non-decreasing across chunks: {int(chunk.t[0])} µs follows "
                 f"{int(self.stream.t[-1])} µs"
             )
-        self.stream = chunk if self.stream is None or not len(self.stream) else (
-            EventStream.concatenate([self.stream, chunk])
+        self.stream = (
+            chunk
+            if self.stream is None or not len(self.stream)
+            else (EventStream.concatenate([self.stream, chunk]))
         )
 
     def drop_before(self, global_index: int) -> None:

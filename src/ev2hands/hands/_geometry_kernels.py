@@ -250,8 +250,9 @@ def collide_mesh_grid(
     cell = max(cell_factor * mean_edge, 1e-12 * max(span[0], max(span[1], span[2])) + 1e-300)
     max_cells = 8 * num_faces + 64
     # Size the grid in floating point first: far-apart meshes would overflow an int64 cell count.
-    while (np.floor(span[0] / cell) + 1.0) * (np.floor(span[1] / cell) + 1.0) \
-            * (np.floor(span[2] / cell) + 1.0) > max_cells:
+    while (np.floor(span[0] / cell) + 1.0) * (np.floor(span[1] / cell) + 1.0) * (
+        np.floor(span[2] / cell) + 1.0
+    ) > max_cells:
         cell *= 1.25
     dims = np.empty(3, dtype=np.int64)
     total = 1
@@ -300,12 +301,21 @@ def collide_mesh_grid(
             fa = entries[u]
             for w in range(u + 1, stop):
                 fb = entries[w]
-                if lo[fb, 0] > hi[fa, 0] or lo[fa, 0] > hi[fb, 0] or lo[fb, 1] > hi[fa, 1] \
-                        or lo[fa, 1] > hi[fb, 1] or lo[fb, 2] > hi[fa, 2] or lo[fa, 2] > hi[fb, 2]:
+                if (
+                    lo[fb, 0] > hi[fa, 0]
+                    or lo[fa, 0] > hi[fb, 0]
+                    or lo[fb, 1] > hi[fa, 1]
+                    or lo[fa, 1] > hi[fb, 1]
+                    or lo[fb, 2] > hi[fa, 2]
+                    or lo[fa, 2] > hi[fb, 2]
+                ):
                     continue
                 # Test the pair only in the cell of the minimum corner of the AABB intersection.
-                if max(cell_lo[fa, 0], cell_lo[fb, 0]) != kx or max(cell_lo[fa, 1], cell_lo[fb, 1]) != ky \
-                        or max(cell_lo[fa, 2], cell_lo[fb, 2]) != kz:
+                if (
+                    max(cell_lo[fa, 0], cell_lo[fb, 0]) != kx
+                    or max(cell_lo[fa, 1], cell_lo[fb, 1]) != ky
+                    or max(cell_lo[fa, 2], cell_lo[fb, 2]) != kz
+                ):
                     continue
                 # Narrow phase written out here, not in a helper: numba runs it ~1.7x slower as a call.
                 if _share_vertex(faces, fa, fb):

@@ -63,8 +63,10 @@ def _validate(vertices: ArrayLike, faces: ArrayLike) -> tuple[torch.Tensor, torc
         raise ValueError(f"faces must be an integer array, got {faces_t.dtype}")
     num_vertices = vertices_t.shape[1]
     if faces_t.numel() and (int(faces_t.min()) < 0 or int(faces_t.max()) >= num_vertices):
-        raise ValueError(f"faces must index vertices in [0, {num_vertices}), got range "
-                         f"[{int(faces_t.min())}, {int(faces_t.max())}]")
+        raise ValueError(
+            f"faces must index vertices in [0, {num_vertices}), got range "
+            f"[{int(faces_t.min())}, {int(faces_t.max())}]"
+        )
     if not bool(torch.isfinite(vertices_t).all()):
         raise ValueError("vertices must be finite (found NaN or Inf)")
     return vertices_t, faces_t.to(device=vertices_t.device, dtype=torch.int64)
@@ -80,8 +82,10 @@ def fuse_meshes(
         faces_list: per mesh `(F_m,3)` indices into that mesh's vertices.
     """
     if len(vertices_list) != len(faces_list) or not vertices_list:
-        raise ValueError(f"vertices_list and faces_list must be non-empty and of equal length, got "
-                         f"{len(vertices_list)} and {len(faces_list)}")
+        raise ValueError(
+            f"vertices_list and faces_list must be non-empty and of equal length, got "
+            f"{len(vertices_list)} and {len(faces_list)}"
+        )
     checked = [_validate(v, f) for v, f in zip(vertices_list, faces_list)]
     batch = {v.shape[0] for v, _ in checked}
     if len(batch) != 1:
@@ -217,8 +221,11 @@ def find_collisions_bruteforce(
             block = overlap.nonzero() + torch.tensor([start, 0], device=overlap.device)
             a, b = block[:, 0], block[:, 1]
             candidates.append(block[((lo[a, 1:] <= hi[b, 1:]) & (lo[b, 1:] <= hi[a, 1:])).all(-1)])
-        pairs = torch.cat(candidates) if candidates else torch.empty((0, 2), dtype=torch.int64,
-                                                                      device=vertices_t.device)
+        pairs = (
+            torch.cat(candidates)
+            if candidates
+            else torch.empty((0, 2), dtype=torch.int64, device=vertices_t.device)
+        )
         shared = (faces_t[pairs[:, 0], :, None] == faces_t[pairs[:, 1], None, :]).flatten(1).any(1)
         pairs = pairs[~shared]
         hit = _sat_torch(triangles[pairs[:, 0]], triangles[pairs[:, 1]], touching_counts_as_collision)

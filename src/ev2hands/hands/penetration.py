@@ -52,13 +52,24 @@ def min_hand_distance(left_vertices: ArrayLike, right_vertices: ArrayLike, chunk
     """Minimum vertex–vertex distance between two hands: `(B,V_l,3)`, `(B,V_r,3)` -> `(B,)` (same units)."""
     left = _as_tensor(left_vertices, "left_vertices")
     right = _as_tensor(right_vertices, "right_vertices")
-    if left.ndim != 3 or right.ndim != 3 or left.shape[0] != right.shape[0] or left.shape[-1] != 3 \
-            or right.shape[-1] != 3:
-        raise ValueError(f"left_vertices and right_vertices must have shapes (B, V, 3) with the same B, got "
-                         f"{tuple(left.shape)} and {tuple(right.shape)}")
+    if (
+        left.ndim != 3
+        or right.ndim != 3
+        or left.shape[0] != right.shape[0]
+        or left.shape[-1] != 3
+        or right.shape[-1] != 3
+    ):
+        raise ValueError(
+            f"left_vertices and right_vertices must have shapes (B, V, 3) with the same B, got "
+            f"{tuple(left.shape)} and {tuple(right.shape)}"
+        )
     left, right = left.detach().double(), right.detach().to(left.device).double()
-    return torch.cat([torch.cdist(left[s:s + chunk], right[s:s + chunk]).flatten(1).amin(1)
-                      for s in range(0, left.shape[0], chunk)])
+    return torch.cat(
+        [
+            torch.cdist(left[s : s + chunk], right[s : s + chunk]).flatten(1).amin(1)
+            for s in range(0, left.shape[0], chunk)
+        ]
+    )
 
 
 def collision_percentage(
@@ -88,11 +99,14 @@ def collision_percentage(
     vertices, faces = fuse_hands(left_vertices, right_vertices, left_faces, right_faces)
     num_faces = faces.shape[0]
     if collision_pairs is None:
-        collision_pairs = find_collisions(vertices, faces,
-                                          touching_counts_as_collision=touching_counts_as_collision)
+        collision_pairs = find_collisions(
+            vertices, faces, touching_counts_as_collision=touching_counts_as_collision
+        )
     if len(collision_pairs) != vertices.shape[0]:
-        raise ValueError(f"collision_pairs must hold one (K,2) tensor per frame ({vertices.shape[0]}), got "
-                         f"{len(collision_pairs)}")
+        raise ValueError(
+            f"collision_pairs must hold one (K,2) tensor per frame ({vertices.shape[0]}), got "
+            f"{len(collision_pairs)}"
+        )
     num_pairs = np.array([p.shape[0] for p in collision_pairs], dtype=np.int64)
     num_triangles = np.array([torch.unique(p).numel() for p in collision_pairs], dtype=np.int64)
     pairs_percent = num_pairs / num_faces * 100.0
@@ -101,8 +115,9 @@ def collision_percentage(
     close = distance < max_hand_distance_m
     mean_pairs = float(pairs_percent[close].mean()) if close.any() else math.nan
     mean_triangles = float(triangles_percent[close].mean()) if close.any() else math.nan
-    return CollisionStats(pairs_percent, triangles_percent, num_pairs, distance, close, mean_pairs,
-                          mean_triangles)
+    return CollisionStats(
+        pairs_percent, triangles_percent, num_pairs, distance, close, mean_pairs, mean_triangles
+    )
 
 
 def circumcircles(triangles: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -195,8 +210,10 @@ class PenetrationLoss(nn.Module):
         self.touching_counts_as_collision = bool(touching_counts_as_collision)
 
     def extra_repr(self) -> str:
-        return (f"sigma={self.sigma}, penalize_outside={self.penalize_outside}, "
-                f"linear_max={self.linear_max}, exponent={self.exponent}")
+        return (
+            f"sigma={self.sigma}, penalize_outside={self.penalize_outside}, "
+            f"linear_max={self.linear_max}, exponent={self.exponent}"
+        )
 
     def forward(
         self,
@@ -214,25 +231,36 @@ class PenetrationLoss(nn.Module):
             )
         _, faces_t = _validate(vertices.detach(), faces)
         if collision_pairs is None:
-            collision_pairs = find_collisions(vertices, faces_t,
-                                              touching_counts_as_collision=self.touching_counts_as_collision)
+            collision_pairs = find_collisions(
+                vertices, faces_t, touching_counts_as_collision=self.touching_counts_as_collision
+            )
         num_samples = vertices.shape[0]
         if len(collision_pairs) != num_samples:
-            raise ValueError(f"collision_pairs must hold one (K,2) tensor per sample ({num_samples}), got "
-                             f"{len(collision_pairs)}")
+            raise ValueError(
+                f"collision_pairs must hold one (K,2) tensor per sample ({num_samples}), got "
+                f"{len(collision_pairs)}"
+            )
         num_faces = faces_t.shape[0]
         for pairs_b in collision_pairs:
-            if pairs_b.numel() and (pairs_b.ndim != 2 or pairs_b.shape[1] != 2 or pairs_b.is_floating_point()
-                                    or int(pairs_b.min()) < 0 or int(pairs_b.max()) >= num_faces):
-                raise ValueError(f"collision_pairs must be integer (K,2) face indices in [0, {num_faces}), "
-                                 f"got shape {tuple(pairs_b.shape)}")
+            if pairs_b.numel() and (
+                pairs_b.ndim != 2
+                or pairs_b.shape[1] != 2
+                or pairs_b.is_floating_point()
+                or int(pairs_b.min()) < 0
+                or int(pairs_b.max()) >= num_faces
+            ):
+                raise ValueError(
+                    f"collision_pairs must be integer (K,2) face indices in [0, {num_faces}), "
+                    f"got shape {tuple(pairs_b.shape)}"
+                )
         zero = (vertices * 0.0).sum(dim=(1, 2))
         counts = [int(p.shape[0]) for p in collision_pairs]
         if sum(counts) == 0:
             return zero
         pairs = torch.cat([p.reshape(-1, 2) for p in collision_pairs]).to(vertices.device, torch.int64)
-        sample = torch.repeat_interleave(torch.arange(num_samples, device=vertices.device),
-                                         torch.tensor(counts, device=vertices.device))
+        sample = torch.repeat_interleave(
+            torch.arange(num_samples, device=vertices.device), torch.tensor(counts, device=vertices.device)
+        )
         # Both directions: receiver = column 0 then column 1.
         receivers = torch.cat([pairs[:, 0], pairs[:, 1]])
         intruders = torch.cat([pairs[:, 1], pairs[:, 0]])
@@ -240,7 +268,8 @@ class PenetrationLoss(nn.Module):
         receiver_tris = vertices[sample[:, None], faces_t[receivers]]  # (2K,3,3)
         intruder_tris = vertices[sample[:, None], faces_t[intruders]]
         normals, centres, radii, valid = circumcircles(receiver_tris)
-        field = conic_distance_field(intruder_tris, normals, centres, radii, self.sigma,
-                                     self.penalize_outside, self.linear_max)
+        field = conic_distance_field(
+            intruder_tris, normals, centres, radii, self.sigma, self.penalize_outside, self.linear_max
+        )
         per_pair = (field**self.exponent).sum(-1) * valid
         return zero.index_add(0, sample, per_pair)
