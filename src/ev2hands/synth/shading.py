@@ -128,6 +128,18 @@ def shade(
     return color
 
 
+@njit(cache=True, inline="always")
+def _int_power(base: float, exponent: int) -> float:
+    """``base**exponent`` for a non-negative integer exponent by repeated squaring (no libm ``pow``)."""
+    result = 1.0
+    while exponent > 0:
+        if exponent & 1:
+            result *= base
+        base *= base
+        exponent >>= 1
+    return result
+
+
 @njit(cache=True)
 def _shade_fragments_kernel(
     face_id,
@@ -147,6 +159,8 @@ def _shade_fragments_kernel(
 ):  # type: ignore[no-untyped-def]
     height, width = face_id.shape
     num_lights = light_pos.shape[0]
+    int_shininess = int(shininess)
+    use_int_power = float(int_shininess) == shininess and 0 <= int_shininess <= 1024
     for row in range(height):
         for col in range(width):
             f = face_id[row, col]
@@ -190,7 +204,10 @@ def _shade_fragments_kernel(
                     if hn > 1e-9:
                         ndh = (nx * hx + ny * hy + nz * hz) / hn
                         if ndh > 0.0:
-                            s = ndh**shininess / d2
+                            if use_int_power:
+                                s = _int_power(ndh, int_shininess) / d2
+                            else:
+                                s = ndh**shininess / d2
                             spec0 += s * light_int[k, 0]
                             spec1 += s * light_int[k, 1]
                             spec2 += s * light_int[k, 2]
