@@ -22,6 +22,7 @@ RUN /app/.venv/bin/python -m pip install --no-cache-dir -e ".[dev]" && touch /ap
 COPY tests ./tests
 COPY benchmarks ./benchmarks
 COPY docs ./docs
+COPY notebooks ./notebooks
 
 ENV PATH="/app/.venv/bin:${PATH}" WANDB_MODE=offline
 CMD ["make", "test"]

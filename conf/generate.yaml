@@ -1,6 +1,6 @@
 # Synthetic two-hand event dataset (Ev2Hands-S recipe, done right).
 #   python -m ev2hands.generate size=tiny|quick|paper output_dir=DIR seed=N
-#   parallel shards:  python -m ev2hands.generate -m size=quick shard=0,1,2,3 hydra/launcher=joblib output_dir=DIR
+#   parallel shards:  python -m ev2hands.generate -m size=quick 'shard=range(0,6)' hydra/launcher=joblib output_dir=DIR
 #                     python -m ev2hands.generate size=quick stage=manifest output_dir=DIR
 # See docs/generate.md.
 defaults:

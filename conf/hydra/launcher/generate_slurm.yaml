@@ -1,5 +1,5 @@
 # SLURM array of shard jobs (needs the optional extra: pip install "ev2hands[slurm]"):
-#   python -m ev2hands.generate -m size=paper 'shard=range(0,250)' hydra/launcher=generate_slurm output_dir=DIR
+#   python -m ev2hands.generate -m size=paper 'shard=range(0,25)' hydra/launcher=generate_slurm output_dir=DIR
 defaults:
   - submitit_slurm
 
