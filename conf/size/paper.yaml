@@ -1,5 +1,5 @@
 # About the size of Ev2Hands-S (≈3.1e8 events at ≈0.75 M events per simulated second; 400 s of motion).
-# Projected wall time on 2 cores ≈ 0.8–1.0 h (docs/benchmarks.md). Run it sharded:
+# Projected wall time on 2 cores ≈ 0.6–0.7 h (docs/benchmarks.md). Run it sharded:
 #   python -m ev2hands.generate -m size=paper 'shard=range(0,25)' hydra/launcher=joblib output_dir=DIR
 #   python -m ev2hands.generate size=paper stage=manifest output_dir=DIR
 name: paper
