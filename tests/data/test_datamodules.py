@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import lightning as L
@@ -9,7 +10,7 @@ import pytest
 import torch
 
 from ev2hands.data.datamodules import EpochSampler, SyntheticEventsDataModule
-from ev2hands.data.synthetic import DatasetNotFoundError
+from ev2hands.data.synthetic import DatasetNotFoundError, SyntheticEventsDataset
 from ev2hands.events.augment import EventAugmentation
 
 
@@ -22,6 +23,26 @@ def test_epoch_sampler_shuffles_per_epoch_and_carries_the_epoch() -> None:
     sampler.set_epoch(1)
     second = list(sampler)
     assert all(epoch == 1 for epoch, _ in second) and second != first
+
+
+def test_epoch_sampler_splits_each_epoch_across_ranks_and_is_kept_by_lightning() -> None:
+    from torch.utils.data import DistributedSampler
+
+    ranks = [EpochSampler(41, seed=3, num_replicas=2, rank=r) for r in (0, 1)]
+    assert all(isinstance(s, DistributedSampler) for s in ranks)  # Lightning does not re-wrap these under DDP
+    assert [len(s) for s in ranks] == [21, 21]
+    single = EpochSampler(41, seed=3)
+    for epoch in (0, 1):
+        for s in (*ranks, single):
+            s.set_epoch(epoch)
+        parts = [list(s) for s in ranks]
+        assert all(e == epoch for part in parts for e, _ in part)
+        full = [i for _, i in single]
+        assert [i for _, i in parts[0]] == full[0::2]
+        assert [i for _, i in parts[1]] == (full + full[:1])[1::2]  # padded by wrapping to 42
+    epoch1 = list(ranks[0])
+    ranks[0].set_epoch(0)
+    assert list(ranks[0]) != epoch1
 
 
 def test_synthetic_datamodule_loaders(tiny_dataset: Path) -> None:
@@ -106,6 +127,34 @@ def test_lightning_fit_reshuffles_each_epoch_and_keeps_val_order(tiny_dataset: P
     trainer.fit(model, datamodule=dm)
     assert model.train_orders[0] != model.train_orders[1]
     assert len(model.val_orders) == 2 and model.val_orders[0] == model.val_orders[1] == list(range(16))
+
+
+class _DumpingModule(_RecordingModule):
+    """Writes each rank's per-epoch train order to ``out_dir/rank<r>.json`` (DDP children share no memory)."""
+
+    def __init__(self, out_dir: str) -> None:
+        super().__init__()
+        self.out_dir = out_dir
+
+    def on_train_end(self) -> None:
+        Path(self.out_dir, f"rank{self.global_rank}.json").write_text(json.dumps(self.train_orders))
+
+
+@pytest.mark.slow
+def test_lightning_ddp_gives_each_epoch_its_own_split_order(tiny_dataset: Path, tmp_path: Path) -> None:
+    dm = SyntheticEventsDataModule(tiny_dataset, batch_size=4, num_points=32)
+    trainer = L.Trainer(max_epochs=2, limit_train_batches=3, limit_val_batches=0, logger=False,
+                        enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                        num_sanity_val_steps=0, accelerator="cpu", devices=2, strategy="ddp_spawn",
+                        default_root_dir=tmp_path)  # fmt: skip
+    trainer.fit(_DumpingModule(str(tmp_path)), datamodule=dm)
+    orders = [json.loads((tmp_path / f"rank{r}.json").read_text()) for r in (0, 1)]
+    for epoch in ("0", "1"):
+        assert not set(orders[0][epoch]) & set(orders[1][epoch])  # ranks split the epoch
+    assert orders[0]["0"] != orders[0]["1"]  # and every epoch has its own order
+    sampler = EpochSampler(len(SyntheticEventsDataset(tiny_dataset, "train", num_points=32)), seed=0)
+    sampler.set_epoch(1)
+    assert orders[0]["1"] == [i for _, i in sampler][0::2][: len(orders[0]["1"])]
 
 
 def test_augment_mapping_builds_event_augmentation(tiny_dataset: Path) -> None:

@@ -11,7 +11,7 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset, Sampler
+from torch.utils.data import DataLoader, Dataset, DistributedSampler
 
 from .collate import collate_event_batch
 from .real import RealEventsDataset, find_recordings, select_recordings
@@ -20,33 +20,42 @@ from .synthetic import Augment, SyntheticEventsDataset, load_manifest
 __all__ = ["EpochSampler", "RealEventsDataModule", "SyntheticEventsDataModule", "build_augment"]
 
 
-class EpochSampler(Sampler):
+class EpochSampler(DistributedSampler):
     """Training sampler yielding ``(epoch, index)`` pairs, shuffled by a seeded ``(seed, epoch)`` generator.
 
     The epoch travels with each index into the worker, so an item's training randomness depends on
     ``(seed, epoch, index)`` only, also with ``persistent_workers`` (whose dataset copies never see a
     ``set_epoch`` made in the main process). Lightning calls :meth:`set_epoch` before every epoch.
+
+    It is a ``DistributedSampler``: with ``num_replicas > 1`` rank ``r`` takes every ``num_replicas``-th item
+    of the epoch's permutation (padded by wrapping, like ``DistributedSampler``), and Lightning keeps it under
+    DDP instead of wrapping it (a wrapper would not forward ``set_epoch`` and every epoch would repeat).
     """
 
-    def __init__(self, num_items: int, shuffle: bool = True, seed: int = 0) -> None:
+    def __init__(
+        self, num_items: int, shuffle: bool = True, seed: int = 0, num_replicas: int = 1, rank: int = 0
+    ) -> None:
+        super().__init__(
+            range(int(num_items)), num_replicas=int(num_replicas), rank=int(rank), shuffle=bool(shuffle),
+            seed=int(seed), drop_last=False,
+        )  # fmt: skip
         self.num_items = int(num_items)
-        self.shuffle = bool(shuffle)
-        self.seed = int(seed)
-        self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
         """Select the epoch whose order (and item randomness) the next iteration yields."""
         self.epoch = int(epoch)
 
     def __len__(self) -> int:
-        return self.num_items
+        return self.num_samples
 
-    def __iter__(self) -> Iterator[tuple[int, int]]:
+    def __iter__(self) -> Iterator[tuple[int, int]]:  # type: ignore[override]
         order = (
             np.random.default_rng([self.seed, self.epoch]).permutation(self.num_items)
             if self.shuffle
             else np.arange(self.num_items)
         )
+        if self.num_replicas > 1 and self.num_items:
+            order = np.resize(order, self.total_size)[self.rank :: self.num_replicas]
         epoch = self.epoch
         return iter([(epoch, int(i)) for i in order])
 
@@ -99,11 +108,28 @@ class _EventDataModule(L.LightningDataModule):
         self.val_set: Dataset | None = None
         self.test_set: Dataset | None = None
 
+    def _replicas(self) -> tuple[int, int]:
+        """``(world_size, global_rank)`` of the attached Lightning trainer, ``(1, 0)`` without one."""
+        trainer = getattr(self, "trainer", None)
+        if trainer is None:
+            return 1, 0
+        return int(trainer.world_size), int(trainer.global_rank)
+
     def _loader(self, dataset: Dataset, train: bool) -> DataLoader:
+        sampler = None
+        if train:
+            world_size, rank = self._replicas()
+            sampler = EpochSampler(
+                len(dataset),
+                shuffle=True,
+                seed=self.seed,
+                num_replicas=world_size,
+                rank=rank,  # type: ignore[arg-type]
+            )
         return DataLoader(
             dataset,
             batch_size=self.batch_size if train else self.eval_batch_size,
-            sampler=EpochSampler(len(dataset), shuffle=True, seed=self.seed) if train else None,  # type: ignore[arg-type]
+            sampler=sampler,
             shuffle=False if not train else None,
             num_workers=self.num_workers,
             collate_fn=collate_event_batch,
