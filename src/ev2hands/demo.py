@@ -111,7 +111,7 @@ def render_hand_poses(
 
 
 def simulate_clip(
-    out_dir: Path, action: str = "clap", duration_s: float = 0.25, seed: int = 0, window_us: int = 10_000
+    out_dir: Path, action: str = "clap", duration_s: float = 0.6, seed: int = 0, window_us: int = 10_000
 ) -> tuple[Path, np.ndarray]:
     """Simulate a short clip of ``action`` and save RGB | events | per-event labels at three instants."""
     from PIL import Image
@@ -130,7 +130,7 @@ def simulate_clip(
     events = result.events
     scene, _ = build_scene(motion, subject, None, camera, seed, models=models)
     rows = []
-    for frac in (0.3, 0.6, 0.9):
+    for frac in (0.25, 0.5, 0.75):
         t_end = int(frac * motion.duration_us)
         sel = (events["t"] >= t_end - window_us) & (events["t"] < t_end)
         chunk = events[sel]
@@ -144,7 +144,7 @@ def simulate_clip(
     return png, events
 
 
-def run_demo(out_dir: Path, action: str = "clap", duration_s: float = 0.25, seed: int = 0) -> DemoOutputs:
+def run_demo(out_dir: Path, action: str = "clap", duration_s: float = 0.6, seed: int = 0) -> DemoOutputs:
     """Run every demo step into ``out_dir`` and return what was written."""
     out_dir.mkdir(parents=True, exist_ok=True)
     poses_png, meshes = render_hand_poses(out_dir)
@@ -165,7 +165,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m ev2hands.demo", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("demo_output"), help="output folder")
     parser.add_argument("--action", default="clap", help="action of the simulated clip")
-    parser.add_argument("--duration", type=float, default=0.25, help="clip length in seconds")
+    parser.add_argument("--duration", type=float, default=0.6, help="clip length in seconds")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     start = time.perf_counter()
