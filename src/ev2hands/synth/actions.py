@@ -258,12 +258,20 @@ class _Layout:
     push_only: bool
 
 
-def _common(p: _Params, geometry: HandGeometry) -> tuple[float, float, float, float]:
-    distance = p("distance", 0.55, 0.65)
+def _placement(
+    p: _Params, geometry: HandGeometry, distance_range: tuple[float, float] = (0.55, 0.65)
+) -> tuple[float, float, float]:
+    """``(distance, lateral, height)`` of the hands in metres (drawn in this order)."""
+    distance = p("distance", *distance_range)
     if distance <= 0.15:
         raise ValueError(f"{p.action}: parameter 'distance' must be > 0.15 m, got {distance}")
     lateral = p("lateral", -0.02, 0.02)
     height = p("height", 0.45 * geometry.hand_length)
+    return distance, lateral, height
+
+
+def _common(p: _Params, geometry: HandGeometry) -> tuple[float, float, float, float]:
+    distance, lateral, height = _placement(p, geometry)
     spacing = p("spacing", 0.17, 0.2)
     return distance, lateral, height, spacing
 
@@ -343,11 +351,7 @@ def _articulation(p: _Params, rng: np.random.Generator, geometry: HandGeometry, 
 def _facing(
     p: _Params, geometry: HandGeometry, spacing_default: tuple[float, float]
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    distance = p("distance", 0.55, 0.65)
-    if distance <= 0.15:
-        raise ValueError(f"{p.action}: parameter 'distance' must be > 0.15 m, got {distance}")
-    lateral = p("lateral", -0.02, 0.02)
-    height = p("height", 0.45 * geometry.hand_length)
+    distance, lateral, height = _placement(p, geometry)
     tilt = p("tilt", 0.2, 0.5)
     # Palms face each other: the right hand (image left) looks along +x, the left hand along −x.
     frames = np.stack(
@@ -397,11 +401,7 @@ def _intersection(p: _Params, rng: np.random.Generator, geometry: HandGeometry, 
 
 
 def _occlusion(p: _Params, rng: np.random.Generator, geometry: HandGeometry, dims: int) -> _Layout:
-    distance = p("distance", 0.5, 0.6)
-    if distance <= 0.15:
-        raise ValueError(f"occlusion: parameter 'distance' must be > 0.15 m, got {distance}")
-    lateral = p("lateral", -0.02, 0.02)
-    height = p("height", 0.45 * geometry.hand_length)
+    distance, lateral, height = _placement(p, geometry, (0.5, 0.6))
     front = int(p("front_right", float(rng.integers(0, 2))) > 0.5)  # 1: right hand in front, 0: left
     back = 1 - front
     depth = p("depth_gap", 0.06, 0.09)
