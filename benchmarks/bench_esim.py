@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from _machine import cpu_model, load_average  # same folder (run as a script)
-from ev2hands.synth.esim import simulate_events, simulate_events_reference
+from ev2hands.synth.sensor.esim import simulate_events, simulate_events_reference
 
 GOAL_FPS, GOAL_EPS = 1800.0, 4.0e6
 

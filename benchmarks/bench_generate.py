@@ -35,11 +35,11 @@ def bench_render(frames: int, distractors: bool) -> dict[str, float]:
     import torch
 
     torch.set_num_threads(1)
-    from ev2hands.synth.actions import make_action
-    from ev2hands.synth.camera import PinholeCamera
-    from ev2hands.synth.pipeline import build_scene, load_hand_models
-    from ev2hands.synth.raster import rasterize
-    from ev2hands.synth.subjects import make_subjects
+    from ev2hands.synth.dataset.pipeline import build_scene, load_hand_models
+    from ev2hands.synth.motion.actions import make_action
+    from ev2hands.synth.motion.subjects import make_subjects
+    from ev2hands.synth.render.camera import PinholeCamera
+    from ev2hands.synth.render.raster import rasterize
 
     models = load_hand_models(6, False)
     subject = make_subjects("train", 1)[0]
@@ -74,10 +74,10 @@ def bench_pipeline(seconds: float) -> dict[str, float]:
     import torch
 
     torch.set_num_threads(1)
-    from ev2hands.synth.actions import make_action
-    from ev2hands.synth.camera import PinholeCamera
-    from ev2hands.synth.pipeline import load_hand_models, simulate_sequence
-    from ev2hands.synth.subjects import make_subjects
+    from ev2hands.synth.dataset.pipeline import load_hand_models, simulate_sequence
+    from ev2hands.synth.motion.actions import make_action
+    from ev2hands.synth.motion.subjects import make_subjects
+    from ev2hands.synth.render.camera import PinholeCamera
 
     models = load_hand_models(6, False)
     subject = make_subjects("train", 1)[0]

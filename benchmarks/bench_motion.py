@@ -12,9 +12,9 @@ import time
 import numpy as np
 import torch
 
-from ev2hands.synth.actions import ACTIONS, make_action
-from ev2hands.synth.interhand import interhand_sequences
-from ev2hands.synth.subjects import make_subjects
+from ev2hands.synth.motion.actions import ACTIONS, make_action
+from ev2hands.synth.motion.interhand import interhand_sequences
+from ev2hands.synth.motion.subjects import make_subjects
 
 FIXTURES = os.path.join(os.path.dirname(__file__), "..", "tests", "synth", "fixtures")
 GOAL_MS = 50.0

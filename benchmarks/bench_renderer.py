@@ -13,8 +13,8 @@ import numpy as np
 import trimesh
 
 from _machine import cpu_model, load_average  # same folder (run as a script)
-from ev2hands.synth.camera import PinholeCamera
-from ev2hands.synth.raster import empty_fragments, face_values, interpolate, merge_meshes, rasterize
+from ev2hands.synth.render.camera import PinholeCamera
+from ev2hands.synth.render.raster import empty_fragments, face_values, interpolate, merge_meshes, rasterize
 
 GOAL_FPS = 500.0
 

@@ -45,8 +45,8 @@ class DemoOutputs:
 
 def _shade_mesh(vertices: np.ndarray, faces: np.ndarray, camera: object) -> tuple[np.ndarray, np.ndarray]:
     """Headlight Lambert render of one mesh: ``(H,W,3)`` float RGB in [0,1] and its ``(H,W)`` mask."""
-    from ev2hands.synth.raster import interpolate, rasterize
-    from ev2hands.synth.shading import vertex_normals
+    from ev2hands.synth.render.raster import interpolate, rasterize
+    from ev2hands.synth.render.shading import vertex_normals
 
     fragments = rasterize(vertices, faces, camera)  # type: ignore[arg-type]
     normals = interpolate(fragments, faces, vertex_normals(vertices, faces))
@@ -72,7 +72,7 @@ def render_hand_poses(
     from PIL import Image, ImageDraw
 
     from ev2hands.hands.layer import load_hand_model
-    from ev2hands.synth.camera import PinholeCamera
+    from ev2hands.synth.render.camera import PinholeCamera
 
     poses = poses or DEMO_POSES
     width, height = tile
@@ -116,11 +116,11 @@ def simulate_clip(
     """Simulate a short clip of ``action`` and save RGB | events | per-event labels at three instants."""
     from PIL import Image
 
-    from ev2hands.synth.actions import make_action
-    from ev2hands.synth.camera import PinholeCamera
-    from ev2hands.synth.pipeline import build_scene, load_hand_models, simulate_sequence
-    from ev2hands.synth.preview import label_image, polarity_image
-    from ev2hands.synth.subjects import make_subjects
+    from ev2hands.synth.dataset.pipeline import build_scene, load_hand_models, simulate_sequence
+    from ev2hands.synth.dataset.preview import label_image, polarity_image
+    from ev2hands.synth.motion.actions import make_action
+    from ev2hands.synth.motion.subjects import make_subjects
+    from ev2hands.synth.render.camera import PinholeCamera
 
     camera = PinholeCamera.davis346()
     subject = make_subjects("test", 1, seed=seed)[0]

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from ev2hands.synth.camera import PinholeCamera
+from ev2hands.synth.render.camera import PinholeCamera
 
 
 def test_davis346_preset_matches_ev2hands_camera() -> None:

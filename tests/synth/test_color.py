@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ev2hands.synth.color import (
+from ev2hands.synth.render.color import (
     bayer_channel_index,
     bayer_mosaic_rggb,
     log_intensity,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ev2hands.synth.esim import (
+from ev2hands.synth.sensor.esim import (
     EVENT_DTYPE,
     LABELED_EVENT_DTYPE,
     MIN_THRESHOLD,

@@ -15,8 +15,8 @@ from omegaconf import OmegaConf
 
 from ev2hands.generate.cli import run
 from ev2hands.paths import CONF_DIR
-from ev2hands.synth.dataset import generate_dataset
-from ev2hands.synth.manifest import DatasetStateError, file_sha256, tmp_shard_path
+from ev2hands.synth.dataset.dataset import generate_dataset
+from ev2hands.synth.dataset.manifest import DatasetStateError, file_sha256, tmp_shard_path
 
 REPO = Path(__file__).resolve().parents[2]
 # A very small dataset: 4 one-sequence shards (2 train, 1 val, 1 test), 20 ms each.
@@ -180,9 +180,9 @@ def test_sharded_runs_then_manifest_stage(dataset, tmp_path) -> None:
 
 
 def test_tiny_plan_has_every_action_all_splits_and_disjoint_subjects() -> None:
-    from ev2hands.synth.actions import ACTIONS
-    from ev2hands.synth.dataset import plan_dataset
-    from ev2hands.synth.subjects import split_of_subject
+    from ev2hands.synth.dataset.dataset import plan_dataset
+    from ev2hands.synth.motion.actions import ACTIONS
+    from ev2hands.synth.motion.subjects import split_of_subject
 
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = OmegaConf.to_container(compose("generate", overrides=["size=tiny", "output_dir=/nonexistent"]))
@@ -208,7 +208,7 @@ def test_unknown_action_is_a_clear_error(tmp_path) -> None:
 
 
 def _gt_joints(models, motion, t_us: np.ndarray) -> np.ndarray:
-    from ev2hands.synth.motion import hand_meshes
+    from ev2hands.synth.motion.motion import hand_meshes
 
     hm = motion.sample(t_us)
     return hand_meshes(models, hm.global_orient, hm.hand_pose, hm.betas, hm.transl, hm.present, 0.0)[1]
@@ -230,8 +230,8 @@ def _sequence_gt(path: Path, index: int) -> tuple[np.ndarray, np.ndarray, np.nda
 def test_interhand_source_with_official_time_scale_end_to_end(tmp_path) -> None:
     """motion=interhand + time_scale=0.03: each sequence is the first duration/0.03 s of a capture, and the
     stored GT is exactly that capture motion (loader → camera frame → slerp/spline) at the stamped times."""
-    from ev2hands.synth.interhand import interhand_sequences
-    from ev2hands.synth.pipeline import load_hand_models
+    from ev2hands.synth.dataset.pipeline import load_hand_models
+    from ev2hands.synth.motion.interhand import interhand_sequences
 
     fixtures = REPO / "tests" / "synth" / "fixtures"
     cfg = _cfg(
@@ -277,10 +277,10 @@ def test_interhand_source_with_official_time_scale_end_to_end(tmp_path) -> None:
 def test_procedural_time_scale_keeps_the_stamped_duration(tmp_path) -> None:
     """time_scale=0.03 with a procedural action: duration_s stays the recorded length, the motion inside it
     is duration_s / 0.03 seconds long (the official 33x compression)."""
-    from ev2hands.synth.actions import make_action
-    from ev2hands.synth.dataset import plan_dataset
-    from ev2hands.synth.pipeline import load_hand_models
-    from ev2hands.synth.subjects import make_subject
+    from ev2hands.synth.dataset.dataset import plan_dataset
+    from ev2hands.synth.dataset.pipeline import load_hand_models
+    from ev2hands.synth.motion.actions import make_action
+    from ev2hands.synth.motion.subjects import make_subject
 
     cfg = _cfg(
         tmp_path,
@@ -311,7 +311,7 @@ def test_preview_writes_the_panels(dataset, tmp_path) -> None:
     from scipy.ndimage import binary_dilation
 
     from ev2hands.generate.preview import main
-    from ev2hands.synth.preview import LABEL_COLOURS
+    from ev2hands.synth.dataset.preview import LABEL_COLOURS
 
     out, _ = dataset
     png = main([str(out / "train-00000.h5"), "--out", str(tmp_path / "p.png"), "--time", "0.015"])

@@ -11,13 +11,13 @@ import torch
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, Slerp
 
-from ev2hands.synth.interhand import (
+from ev2hands.synth.motion.interhand import (
     CAPTURE_FPS,
     interhand_sequences,
     load_interhand_cameras,
     load_interhand_mano,
 )
-from ev2hands.synth.motion import hand_meshes
+from ev2hands.synth.motion.motion import hand_meshes
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 MANO_JSON = FIXTURES / "InterHand2.6M_test_MANO_NeuralAnnot.json"
@@ -241,7 +241,7 @@ def test_isolated_keyframe_is_not_a_one_sample_flash(tmp_path, models45):
 
 def test_camera_transform_is_the_hand_layer_one(models45):
     """``world_to_camera_mano`` delegates to ``HandModel.transform_params`` (one implementation)."""
-    from ev2hands.synth.interhand import world_to_camera_mano
+    from ev2hands.synth.motion.interhand import world_to_camera_mano
 
     rng = np.random.default_rng(3)
     root, transl, betas = (

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from ev2hands.synth.actions import ACTIONS, DAVIS346_K, DAVIS346_SIZE, PCA_LIMIT, make_action
-from ev2hands.synth.motion import continuous_rotvec, matrix_to_rotvec, rotvec_to_matrix, unwrap_rotvec
-from ev2hands.synth.subjects import SPLITS, make_subject, make_subjects, split_of_subject
+from ev2hands.synth.motion.actions import ACTIONS, DAVIS346_K, DAVIS346_SIZE, PCA_LIMIT, make_action
+from ev2hands.synth.motion.motion import continuous_rotvec, matrix_to_rotvec, rotvec_to_matrix, unwrap_rotvec
+from ev2hands.synth.motion.subjects import SPLITS, make_subject, make_subjects, split_of_subject
 
 DURATION_S = 2.0
 

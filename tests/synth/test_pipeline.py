@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from ev2hands.synth.actions import ACTIONS, make_action
-from ev2hands.synth.camera import PinholeCamera
-from ev2hands.synth.motion import MotionSequence
-from ev2hands.synth.pipeline import build_scene, iter_sequence, load_hand_models, simulate_sequence
-from ev2hands.synth.subjects import make_subjects
+from ev2hands.synth.dataset.pipeline import build_scene, iter_sequence, load_hand_models, simulate_sequence
+from ev2hands.synth.motion.actions import ACTIONS, make_action
+from ev2hands.synth.motion.motion import MotionSequence
+from ev2hands.synth.motion.subjects import make_subjects
+from ev2hands.synth.render.camera import PinholeCamera
 
 CAM = PinholeCamera.davis346()
 
@@ -63,7 +63,7 @@ def test_events_labelled_left_lie_in_the_left_mask_at_their_time(wave, models, s
 
 
 def test_gt_is_the_rendered_pose(wave, models) -> None:
-    from ev2hands.synth.motion import hand_meshes
+    from ev2hands.synth.motion.motion import hand_meshes
 
     motion, result = wave
     gt = result.gt
@@ -173,7 +173,7 @@ def test_hand_models_from_config_follows_model_path(tmp_path, monkeypatch) -> No
     """``hand_model.model_path`` reaches the real-MANO loader (the stand-in written in MANO's layout)."""
     monkeypatch.setenv("EV2HANDS_CACHE_DIR", str(tmp_path / "cache"))
     from ev2hands.hands.standin import write_standin_pickle
-    from ev2hands.synth.pipeline import hand_models_from_config
+    from ev2hands.synth.dataset.pipeline import hand_models_from_config
 
     for side, name in (("right", "MANO_RIGHT.pkl"), ("left", "MANO_LEFT.pkl")):
         write_standin_pickle(tmp_path / name, side)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from ev2hands.synth.camera import PinholeCamera
-from ev2hands.synth.raster import empty_fragments, face_values, interpolate, merge_meshes, rasterize
+from ev2hands.synth.render.camera import PinholeCamera
+from ev2hands.synth.render.raster import empty_fragments, face_values, interpolate, merge_meshes, rasterize
 
 SMALL_CAMERA = PinholeCamera.from_vfov(160, 120, 30.0)
 

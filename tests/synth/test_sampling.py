@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ev2hands.synth.sampling import adaptive_sample_times
+from ev2hands.synth.render.sampling import adaptive_sample_times
 
 
 def _rotating_points(speed_px_per_s: float, radius: float = 40.0, count: int = 16):

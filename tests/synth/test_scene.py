@@ -5,30 +5,30 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ev2hands.synth.backgrounds import (
+from ev2hands.synth.render.backgrounds import (
     PROCEDURAL_KINDS,
     list_photos,
     load_photo,
     make_background,
     procedural_background,
 )
-from ev2hands.synth.camera import PinholeCamera
-from ev2hands.synth.raster import rasterize
-from ev2hands.synth.scene import Scene, SceneConfig
-from ev2hands.synth.shading import random_light_rig, shade, shade_fragments, vertex_normals
+from ev2hands.synth.render.camera import PinholeCamera
+from ev2hands.synth.render.raster import rasterize
+from ev2hands.synth.render.scene import Scene, SceneConfig
+from ev2hands.synth.render.shading import random_light_rig, shade, shade_fragments, vertex_normals
 
 
 @pytest.fixture(scope="module")
 def models():
-    from ev2hands.synth.pipeline import load_hand_models
+    from ev2hands.synth.dataset.pipeline import load_hand_models
 
     return load_hand_models(6, False)
 
 
 @pytest.fixture(scope="module")
 def motion(models):
-    from ev2hands.synth.actions import make_action
-    from ev2hands.synth.subjects import make_subjects
+    from ev2hands.synth.motion.actions import make_action
+    from ev2hands.synth.motion.subjects import make_subjects
 
     subject = make_subjects("train", 1, seed=0)[0]
     return make_action("occlusion", 0.2, subject, seed=1, models=models), subject
@@ -121,7 +121,7 @@ def test_distractors_move_and_are_background(motion, models) -> None:
 
 
 def test_absent_hand_not_rendered(models) -> None:
-    from ev2hands.synth.motion import MotionSequence
+    from ev2hands.synth.motion.motion import MotionSequence
 
     class OneHand(MotionSequence):
         def _evaluate(self, t):

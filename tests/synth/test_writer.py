@@ -8,8 +8,7 @@ import h5py
 import numpy as np
 import pytest
 
-from ev2hands.synth.esim import LABELED_EVENT_DTYPE
-from ev2hands.synth.manifest import (
+from ev2hands.synth.dataset.manifest import (
     DatasetStateError,
     exclusive_lock,
     file_sha256,
@@ -18,7 +17,8 @@ from ev2hands.synth.manifest import (
     tmp_shard_path,
     write_manifest,
 )
-from ev2hands.synth.writer import ShardWriter
+from ev2hands.synth.dataset.writer import ShardWriter
+from ev2hands.synth.sensor.esim import LABELED_EVENT_DTYPE
 
 P = 6
 

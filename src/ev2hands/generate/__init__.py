@@ -1,6 +1,7 @@
 """``python -m ev2hands.generate``: dataset generation.
 
-Thin entry point: the logic is in :mod:`ev2hands.synth.dataset`, previews in :mod:`ev2hands.synth.preview`.
+Thin entry point: the logic is in :mod:`ev2hands.synth.dataset.dataset`, previews in
+:mod:`ev2hands.synth.dataset.preview`.
 """
 
 from __future__ import annotations

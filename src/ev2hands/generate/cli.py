@@ -43,7 +43,7 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 def run(cfg: DictConfig) -> dict[str, Any]:
     """Resolve the config and run the configured stage; returns the summary dict."""
-    from ev2hands.synth.dataset import generate_dataset
+    from ev2hands.synth.dataset.dataset import generate_dataset
 
     container = OmegaConf.to_container(cfg, resolve=True)
     assert isinstance(container, dict)

@@ -1,6 +1,7 @@
 """Preview a generated shard: ``python -m ev2hands.generate.preview SHARD.h5 [--out P.png|P.gif] [--time T]``.
 
-Writes RGB render | events by polarity | events by label | label map (see :mod:`ev2hands.synth.preview`).
+Writes RGB render | events by polarity | events by label | label map
+(see :mod:`ev2hands.synth.dataset.preview`).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ def main(argv: list[str] | None = None) -> Path:
     """CLI entry; returns the written path."""
     from PIL import Image
 
-    from ev2hands.synth.preview import preview_frame, shard_timeline
+    from ev2hands.synth.dataset.preview import preview_frame, shard_timeline
 
     parser = argparse.ArgumentParser(
         prog="python -m ev2hands.generate.preview", description=__doc__.split("\n")[0]

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from ev2hands.synth.manifest import (
+from ev2hands.synth.dataset.manifest import (
     DatasetStateError,
     file_sha256,
     read_shard_record,
@@ -106,7 +106,7 @@ def config_fingerprint(cfg: dict[str, Any]) -> str:
 
 
 def _actions(cfg: dict[str, Any]) -> list[str]:
-    from ev2hands.synth.actions import ACTIONS
+    from ev2hands.synth.motion.actions import ACTIONS
 
     motion = cfg.get("motion", {})
     if motion.get("source", "procedural") == "interhand":
@@ -141,7 +141,7 @@ def plan_dataset(cfg: dict[str, Any]) -> list[ShardSpec]:
         if interhand:
             subjects = [-1] * count
         else:
-            from ev2hands.synth.subjects import make_subjects
+            from ev2hands.synth.motion.subjects import make_subjects
 
             num_subjects = max(1, int(spec.get("num_subjects", 1)))
             subjects = [s.id for s in make_subjects(split, num_subjects, seed=seed)]
@@ -170,7 +170,7 @@ def plan_dataset(cfg: dict[str, Any]) -> list[ShardSpec]:
 
 def build_camera(cfg: dict[str, Any]) -> Any:
     """PinholeCamera from ``camera`` (preset davis346 | davis240 | custom: width/height + vfov or fx..cy)."""
-    from ev2hands.synth.camera import PinholeCamera
+    from ev2hands.synth.render.camera import PinholeCamera
 
     cam = dict(cfg.get("camera") or {})
     preset = cam.get("preset", "davis346")
@@ -199,7 +199,7 @@ _INTERHAND_CACHE: dict[tuple[Any, ...], list[Any]] = {}
 
 def _interhand_sequences(cfg: dict[str, Any], split: str, models: Any = None) -> list[Any]:
     """All InterHand2.6M sequences of ``split`` (every capture × camera, or ``motion.cameras``), cached."""
-    from ev2hands.synth import interhand
+    from ev2hands.synth.motion import interhand
 
     motion = cfg["motion"]
     root = cfg.get("interhand_dir") or motion.get("interhand_dir")
@@ -260,8 +260,8 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
         if time_scale != motion.time_scale:
             motion = motion.with_time_scale(time_scale)
         return _truncated(motion, seq.duration_s) if seq.duration_s * 1e6 < motion.duration_us else motion
-    from ev2hands.synth.actions import make_action
-    from ev2hands.synth.subjects import make_subject
+    from ev2hands.synth.motion.actions import make_action
+    from ev2hands.synth.motion.subjects import make_subject
 
     subject = make_subject(seq.subject_id, seed=int(cfg["seed"]))
     params = dict((cfg.get("motion", {}).get("params") or {}).get(seq.action) or {})
@@ -287,7 +287,7 @@ def _truncated(motion: Any, duration_s: float) -> Any:
 
 
 def _subject_for(cfg: dict[str, Any], seq: SequenceSpec, rng_key: np.random.SeedSequence) -> Any:
-    from ev2hands.synth.subjects import make_subject
+    from ev2hands.synth.motion.subjects import make_subject
 
     if seq.subject_id >= 0:
         return make_subject(seq.subject_id, seed=int(cfg["seed"]))
@@ -360,9 +360,9 @@ def generate_shard(
     cfg: dict[str, Any], shard: ShardSpec, out: Path, progress: Callable[[int], None] | None = None
 ) -> dict[str, Any]:
     """Simulate and write one shard; returns its record (also written as the sidecar ``.<name>.json``)."""
-    from ev2hands.synth.pipeline import hand_models_from_config, iter_sequence
-    from ev2hands.synth.scene import SceneConfig
-    from ev2hands.synth.writer import ShardWriter
+    from ev2hands.synth.dataset.pipeline import hand_models_from_config, iter_sequence
+    from ev2hands.synth.dataset.writer import ShardWriter
+    from ev2hands.synth.render.scene import SceneConfig
 
     camera = build_camera(cfg)
     hm = cfg["hand_model"]
@@ -454,7 +454,7 @@ def write_dataset_manifest(
         )
     camera = build_camera(cfg)
     hm = cfg["hand_model"]
-    from ev2hands.synth.pipeline import hand_models_from_config
+    from ev2hands.synth.dataset.pipeline import hand_models_from_config
 
     model = hand_models_from_config(hm)[1]
     return write_manifest(

@@ -2,11 +2,11 @@
 
 ``simulate_sequence`` streams the sequence in chunks of ``sampling.chunk_us`` (bounded memory; the writer
 consumes :func:`iter_sequence` directly). For each chunk the sub-frame times are chosen by
-:func:`ev2hands.synth.sampling.adaptive_sample_times` on the exact projected motion of every moving vertex
-(hands with their vertex noise, forearms, distractors) and on the light drift; each sub-frame is rendered
-(linear RGB + label map from per-face object ids), mosaiced (RGGB), turned into ``log(I + 1e-4)`` and fed to
-the stateful :class:`~ev2hands.synth.esim.EventSimulator` together with its label map, so every event
-carries the label of its pixel at (the nearer sub-frame to) its own timestamp.
+:func:`ev2hands.synth.render.sampling.adaptive_sample_times` on the exact projected motion of every moving
+vertex (hands with their vertex noise, forearms, distractors) and on the light drift; each sub-frame is
+rendered (linear RGB + label map from per-face object ids), mosaiced (RGGB), turned into ``log(I + 1e-4)`` and
+fed to the stateful :class:`~ev2hands.synth.sensor.esim.EventSimulator` together with its label map, so every
+event carries the label of its pixel at (the nearer sub-frame to) its own timestamp.
 
 The ground truth is the motion itself sampled on a uniform ``gt_rate_hz`` grid (default 1 kHz) and pushed
 through the same hand models that produced the rendered meshes: the rendered pose *is* the GT pose (no
@@ -23,9 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from ev2hands.synth.camera import PinholeCamera
-from ev2hands.synth.sampling import adaptive_sample_times
-from ev2hands.synth.scene import FrameGeometry, Scene, SceneConfig
+from ev2hands.synth.render.camera import PinholeCamera
+from ev2hands.synth.render.sampling import adaptive_sample_times
+from ev2hands.synth.render.scene import FrameGeometry, Scene, SceneConfig
 
 __all__ = [
     "EsimConfig",
@@ -55,7 +55,7 @@ def _from_mapping(cls: type, values: Any, name: str) -> Any:
 
 @dataclass(frozen=True)
 class EsimConfig:
-    """Event simulator settings (see :class:`ev2hands.synth.esim.EventSimulator`); ``log_eps`` of log(I+ε)."""
+    """Event simulator settings (:class:`~ev2hands.synth.sensor.esim.EventSimulator`); ε = ``log_eps``."""
 
     threshold_pos: float = 0.4
     threshold_neg: float = 0.4
@@ -163,7 +163,7 @@ def build_scene(
 
 
 def _gt_fields(models: Any, motion: Any, t_us: np.ndarray) -> dict[str, np.ndarray]:
-    from ev2hands.synth.motion import hand_meshes
+    from ev2hands.synth.motion.motion import hand_meshes
 
     hm = motion.sample(t_us)
     _, joints = hand_meshes(models, hm.global_orient, hm.hand_pose, hm.betas, hm.transl, hm.present, 0.0)
@@ -220,8 +220,8 @@ def iter_sequence(
     slower (``1/33.3`` = official Ev2Hands-S compression). ``stats`` (a dict) is filled while streaming;
     ``progress(delta_us)`` is called after every chunk.
     """
-    from ev2hands.synth.color import bayer_mosaic_rggb, log_intensity
-    from ev2hands.synth.esim import EventSimulator
+    from ev2hands.synth.render.color import bayer_mosaic_rggb, log_intensity
+    from ev2hands.synth.sensor.esim import EventSimulator
 
     if gt_rate_hz < 1000.0:
         raise ValueError(f"gt_rate_hz must be >= 1000 Hz, got {gt_rate_hz}")
@@ -316,7 +316,7 @@ def iter_sequence(
 
 
 def _empty_events() -> np.ndarray:
-    from ev2hands.synth.esim import LABELED_EVENT_DTYPE
+    from ev2hands.synth.sensor.esim import LABELED_EVENT_DTYPE
 
     return np.zeros(0, dtype=LABELED_EVENT_DTYPE)
 

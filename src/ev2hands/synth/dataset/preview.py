@@ -58,8 +58,8 @@ def _load_shard(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
 
 def render_at(shard: str | Path, sequence: int, t_local_us: int) -> tuple[Any, Any]:
     """Re-render sequence ``sequence`` of ``shard`` at local time ``t_local_us``: ``(Render, camera)``."""
-    from ev2hands.synth.dataset import _subject_for, build_camera, build_motion, plan_dataset
-    from ev2hands.synth.pipeline import build_scene, hand_models_from_config
+    from ev2hands.synth.dataset.dataset import _subject_for, build_camera, build_motion, plan_dataset
+    from ev2hands.synth.dataset.pipeline import build_scene, hand_models_from_config
 
     path = Path(shard)
     cfg, _ = _load_shard(path)

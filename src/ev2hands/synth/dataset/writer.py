@@ -15,7 +15,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from ev2hands.synth.manifest import (
+from ev2hands.synth.dataset.manifest import (
     FORMAT_VERSION,
     file_sha256,
     tmp_shard_path,

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ev2hands.synth.motion import (
+from ev2hands.synth.motion.motion import (
     MotionSequence,
     continuous_rotvec,
     hand_meshes,
@@ -29,7 +29,7 @@ from ev2hands.synth.motion import (
     rotvec_to_matrix,
     unwrap_rotvec,
 )
-from ev2hands.synth.subjects import Subject
+from ev2hands.synth.motion.subjects import Subject
 
 __all__ = [
     "ACTIONS",
@@ -170,9 +170,10 @@ class HandGeometry:
 
 
 def default_hand_models(num_pca_comps: int = 6) -> tuple[Any, Any]:
-    """``(left, right)`` models with ``flat_hand_mean=False`` (the cached :func:`~ev2hands.synth.pipeline.
-    load_hand_models`, so actions, InterHand loading and rendering share one pair per ``num_pca_comps``)."""
-    from ev2hands.synth.pipeline import load_hand_models
+    """``(left, right)`` models with ``flat_hand_mean=False`` (the cached
+    :func:`~ev2hands.synth.dataset.pipeline.load_hand_models`, so actions, InterHand loading and rendering
+    share one pair per ``num_pca_comps``)."""
+    from ev2hands.synth.dataset.pipeline import load_hand_models
 
     return load_hand_models(int(num_pca_comps), False)
 

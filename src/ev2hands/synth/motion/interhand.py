@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from ev2hands.synth.interpolation import CubicTrack, SlerpTrack, split_at_gaps
-from ev2hands.synth.motion import MotionSequence, model_dtype
+from ev2hands.synth.motion.interpolation import CubicTrack, SlerpTrack, split_at_gaps
+from ev2hands.synth.motion.motion import MotionSequence, model_dtype
 
 __all__ = [
     "CAPTURE_FPS",
@@ -374,7 +374,7 @@ def interhand_sequences(
     if max_frame_step < 1 or max_hand_gap_frames < 1:
         raise ValueError("max_frame_step and max_hand_gap_frames must be ≥ 1 frame")
     if models is None:
-        from ev2hands.synth.pipeline import load_hand_models
+        from ev2hands.synth.dataset.pipeline import load_hand_models
 
         models = load_hand_models(int(num_pca_comps))
     if any(getattr(model, "flat_hand_mean", False) for model in models):

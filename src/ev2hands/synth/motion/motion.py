@@ -2,8 +2,8 @@
 
 A :class:`MotionSequence` is a function of time returning MANO-format parameters for both hands, ordered
 [left, right], in the OpenCV camera frame (x right, y down, z forward, metres). Concrete sequences are the
-procedural actions (:mod:`ev2hands.synth.actions`) and InterHand2.6M captures
-(:mod:`ev2hands.synth.interhand`).
+procedural actions (:mod:`ev2hands.synth.motion.actions`) and InterHand2.6M captures
+(:mod:`ev2hands.synth.motion.interhand`).
 """
 
 from __future__ import annotations

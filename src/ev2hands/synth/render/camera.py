@@ -1,6 +1,6 @@
 """Pinhole camera model (OpenCV frame: x right, y down, z forward; metres and pixels).
 
-Pixel convention (used by :func:`ev2hands.synth.raster.rasterize` too): continuous image coordinates
+Pixel convention (used by :func:`ev2hands.synth.render.raster.rasterize` too): continuous image coordinates
 ``(u, v)`` put the *corner* of the image at ``(0, 0)``; pixel ``(col i, row j)`` covers
 ``[i, i+1) × [j, j+1)`` and its centre is ``(i + 0.5, j + 0.5)``. The principal point of a centred sensor
 is therefore ``(width / 2, height / 2)`` (DAVIS346: ``(173, 130)``), as in OpenGL/pyrender, and the pixel

@@ -1,6 +1,6 @@
 """CPU software rasterizer (numba): z-buffer, exact perspective-correct barycentrics, near-plane clipping.
 
-Conventions (see :mod:`ev2hands.synth.camera`): vertices are in the OpenCV camera frame (metres), pixel
+Conventions (see :mod:`ev2hands.synth.render.camera`): vertices are in the OpenCV camera frame (metres), pixel
 ``(row j, col i)`` is sampled at its centre ``(i + 0.5, j + 0.5)``. ``depth`` is the camera-frame ``z`` of
 the visible surface (not the ray length).
 
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ev2hands.synth.camera import PinholeCamera
+from ev2hands.synth.render.camera import PinholeCamera
 
 __all__ = [
     "DEFAULT_NEAR",

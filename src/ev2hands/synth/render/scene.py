@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from ev2hands.synth.backgrounds import PROCEDURAL_KINDS, make_background
-from ev2hands.synth.camera import PinholeCamera
-from ev2hands.synth.motion import rotvec_to_matrix
-from ev2hands.synth.shading import LightRig, random_light_rig, shade_fragments, vertex_normals
+from ev2hands.synth.motion.motion import rotvec_to_matrix
+from ev2hands.synth.render.backgrounds import PROCEDURAL_KINDS, make_background
+from ev2hands.synth.render.camera import PinholeCamera
+from ev2hands.synth.render.shading import LightRig, random_light_rig, shade_fragments, vertex_normals
 
 __all__ = ["FrameGeometry", "Render", "Scene", "SceneConfig", "cylinder_mesh", "ellipsoid_mesh"]
 
@@ -296,7 +296,7 @@ class Scene:
     # -- geometry ------------------------------------------------------------------------------------------
     def geometry(self, t_us: np.ndarray) -> FrameGeometry:
         """Geometry of all scene objects at sequence-local times ``t_us`` (T,) int64."""
-        from ev2hands.synth.motion import hand_meshes
+        from ev2hands.synth.motion.motion import hand_meshes
 
         t_us = np.asarray(t_us, dtype=np.int64)
         hm = self.motion.sample(t_us)
@@ -399,7 +399,7 @@ class Scene:
 
     def render(self, geo: FrameGeometry, index: int = 0) -> Render:
         """Render time ``index`` of ``geo``: linear RGB, label map and depth."""
-        from ev2hands.synth.raster import rasterize
+        from ev2hands.synth.render.raster import rasterize
 
         present = tuple(bool(p) for p in geo.present[index])
         faces, face_label, albedo = self._merged_topology(present)

@@ -237,7 +237,7 @@ def shade_fragments(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fused per-pixel interpolation + :func:`shade` over rasterizer fragments (numba).
 
-    ``face_id (H,W)`` / ``bary (H,W,3)`` from :func:`ev2hands.synth.raster.rasterize`; per-vertex
+    ``face_id (H,W)`` / ``bary (H,W,3)`` from :func:`ev2hands.synth.render.raster.rasterize`; per-vertex
     ``vertices``, unit ``normals`` and ``albedo`` (V,3); ``face_label (F,)`` uint8. Returns
     ``(rgb (H,W,3) float32 clipped to [0,1] over ``background``, label (H,W) uint8)``. Normals are flipped to
     face the camera. Same formula as :func:`shade`.

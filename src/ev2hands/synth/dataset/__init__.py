@@ -1,0 +1,1 @@
+"""Dataset stage: one sequence → events + GT (pipeline), shard writer, manifest, generation, previews."""

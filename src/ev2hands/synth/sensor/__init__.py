@@ -1,0 +1,1 @@
+"""Sensor stage: the ESIM event simulator and the DVS noise model."""
