@@ -6,3 +6,5 @@ num_points: 2048
 counts: raw
 # per-point labels: unanimous (a pixel whose events disagree -> class 3) or majority (> half, else 3)
 label_rule: unanimous
+# network that reads this representation (ev2hands.model.build_network name)
+network: ev2hands

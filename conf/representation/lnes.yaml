@@ -4,3 +4,5 @@ channels: 2
 num_points: 2048
 counts: raw
 window_us: 100000
+# network that reads this representation (ev2hands.model.build_network name): the EventHands-style CNN
+network: lnes

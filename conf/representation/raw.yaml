@@ -3,3 +3,5 @@ name: raw
 channels: 4
 num_points: 2048
 counts: raw
+# network that reads this representation (ev2hands.model.build_network name)
+network: ev2hands

@@ -1,0 +1,2 @@
+# No attention: the per-hand regressors read the 256-d point features directly.
+name: none

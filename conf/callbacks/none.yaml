@@ -1,0 +1,2 @@
+# No callbacks (no checkpoints: testing uses the final weights).
+{}

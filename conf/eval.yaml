@@ -1,0 +1,22 @@
+# Re-test a checkpoint into the same run files (metrics.json, test_predictions.npz, PCK curves):
+#   python -m ev2hands.evaluate ckpt_path=RUN/checkpoints/best.ckpt [data=real data.root=DIR]
+# The representation, network and loss come from the checkpoint; data and trainer from here.
+defaults:
+  - _self_
+  - paths: default
+  - data: synthetic
+  - representation: ec
+  - augment: none
+  - trainer: cpu
+  - logger: none
+
+name: eval
+seed: 0
+ckpt_path: ???
+output_dir: null      # where the files go; null: <the checkpoint's run dir>/eval
+
+hydra:
+  run:
+    dir: ${paths.log_dir}/eval/runs/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

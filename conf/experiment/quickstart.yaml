@@ -1,0 +1,19 @@
+# @package _global_
+# The CPU demo (make demo): the full model at small size on the quick synthetic set, ~10 minutes on
+# 2 cores. Fewer points per cloud and a short schedule; still learns well above the mean-pose baseline.
+defaults:
+  - override /representation: ec
+  - override /attention: feature_wise
+  - override /seg: supervised
+  - override /ial: enabled
+name: quickstart
+tags: [quickstart]
+data:
+  root: ${paths.data_dir}/synthetic/quick
+  batch_size: 16
+representation:
+  num_points: 1024
+trainer:
+  max_steps: 1500
+  val_check_interval: 250
+  limit_val_batches: 20

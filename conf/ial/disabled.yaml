@@ -1,0 +1,3 @@
+# No intersection loss.
+name: disabled
+weight: 0.0

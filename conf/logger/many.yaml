@@ -1,0 +1,5 @@
+# CSV + TensorBoard + wandb (offline) at once.
+defaults:
+  - csv
+  - tensorboard
+  - wandb

@@ -1,0 +1,2 @@
+# No logger (metrics.json and test_predictions.npz are still written).
+{}

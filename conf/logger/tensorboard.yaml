@@ -1,0 +1,9 @@
+# TensorBoard event files in <run>/tensorboard/ (tensorboard --logdir logs/).
+defaults:
+  - csv
+tensorboard:
+  _target_: lightning.pytorch.loggers.TensorBoardLogger
+  save_dir: ${paths.output_dir}
+  name: tensorboard
+  version: ""
+  default_hp_metric: false

@@ -1,0 +1,11 @@
+# The paper's network (about 4.5 M parameters): PointNet++ SA-MSG 512/128 + global SA + 3 FP layers,
+# segmentation head, feature-wise attention, per-hand mini-PointNet++ regressors. Paper: Adam, lr 5e-5.
+defaults:
+  - small
+  - _self_
+net:
+  size: paper
+optimizer:
+  lr: 5.0e-5
+scheduler:
+  name: none

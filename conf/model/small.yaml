@@ -1,0 +1,19 @@
+# CPU-sized network: same architecture as the paper's, fewer centroids and narrower layers.
+net:
+  name: ${representation.network}
+  size: small
+  in_channels: ${representation.channels}
+  attention: ${attention.name}
+  rotation: axis_angle      # axis_angle | rot6d (continuous 6D rotation output)
+  num_pca_comps: 6
+  presence: true
+optimizer:
+  name: adam                # adam | adamw
+  lr: 1.0e-3
+  weight_decay: 0.0
+scheduler:
+  name: cosine              # none | cosine (to 5% of lr over trainer.max_steps) | step
+  warmup_steps: 50
+  step_size: 10000
+  gamma: 0.5
+presence_threshold: 0.5

@@ -1,0 +1,3 @@
+# No segmentation supervision: the branch learns through the attention only (or not at all without it).
+name: none
+weight: 0.0
