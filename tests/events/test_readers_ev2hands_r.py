@@ -93,7 +93,7 @@ def test_pickle_wrong_keys_and_shapes(tmp_path, r_pickle):
 def test_pickle_restricted_unpickler(tmp_path):
     path = tmp_path / "evil.pkl"
     path.write_bytes(pickle.dumps({"events": np.zeros((1, 5)), "f": print}))
-    with pytest.raises(ValueError, match=r"refusing to load builtins\.print"):
+    with pytest.raises(ValueError, match=r"evil.pkl: refused global 'builtins\.print'"):
         read_events(path)
 
 

@@ -227,7 +227,7 @@ def test_foreign_globals_are_refused(tmp_path: Path) -> None:
             return (print, ("pwned",))
 
     (tmp_path / "MANO_RIGHT.pkl").write_bytes(pickle.dumps({"v_template": Evil()}, protocol=2))
-    with pytest.raises(ValueError, match=r"unexpected global (__builtin__|builtins)\.print"):
+    with pytest.raises(ValueError, match=r"MANO_RIGHT.pkl: refused global '(__builtin__|builtins)\.print'"):
         read_mano_pickle(tmp_path / "MANO_RIGHT.pkl")
 
 

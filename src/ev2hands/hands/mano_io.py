@@ -2,9 +2,11 @@
 
 The released files hold chumpy objects (``chumpy.ch.Ch``, ``chumpy.reordering.Select``) and a scipy
 ``csc_matrix`` pickled under the pre-1.8 module path ``scipy.sparse.csc``. :func:`read_mano_pickle`
-unpickles them with a restricted ``pickle.Unpickler`` (latin1) that maps every chumpy class to a stub
-and resolves it to numpy, so chumpy need not be installed. :func:`load_mano_params` adds the left-hand
-``shapedirs`` fix, validation and a validated ``.npz`` cache (``allow_pickle=False``) keyed by sha256.
+unpickles them with the project's restricted unpickler (:mod:`ev2hands._safe_pickle`, latin1): exact
+numpy/container globals, ``csc_matrix``, and inert stubs for chumpy classes that are resolved to numpy, so
+chumpy need not be installed; any other global is refused before anything runs.
+:func:`load_mano_params` adds the left-hand ``shapedirs`` fix, validation and a validated ``.npz`` cache
+(``allow_pickle=False``) keyed by sha256.
 """
 
 from __future__ import annotations
@@ -12,7 +14,6 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-import pickle
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -20,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ev2hands._safe_pickle import RECONSTRUCTOR_GLOBALS, UnsafePickleError, restricted_load
 from ev2hands.hands.standin import (
     MANO_PARENTS,
     NUM_FACES,
@@ -53,21 +55,6 @@ EXPECTED_SHAPES: dict[str, tuple[int | None, ...]] = {
 _CACHE_VERSION = 1
 _LEFT_BUG_THRESHOLD = 1.0
 
-# Globals a MANO pickle may reference (anything else is refused: unpickling runs code).
-_ALLOWED_GLOBALS = {
-    ("numpy", "ndarray"),
-    ("numpy", "dtype"),
-    ("numpy.core.multiarray", "_reconstruct"),
-    ("numpy._core.multiarray", "_reconstruct"),
-    ("numpy.core.multiarray", "scalar"),
-    ("numpy._core.multiarray", "scalar"),
-    ("copyreg", "_reconstructor"),
-    ("copy_reg", "_reconstructor"),
-    ("builtins", "object"),
-    ("__builtin__", "object"),
-    ("_codecs", "encode"),
-}
-
 
 class _ChumpyStub:
     """Placeholder for a chumpy object; keeps the pickled state dict in ``state``."""
@@ -91,22 +78,24 @@ def _stub_class(module: str, name: str) -> type[_ChumpyStub]:
     return _STUBS[key]
 
 
-class _MANOUnpickler(pickle.Unpickler):
-    """Restricted unpickler: numpy arrays, scipy sparse matrices, chumpy stubs."""
+#: scipy's csc_matrix under the module paths MANO pickles (and newer scipy versions) use.
+_SPARSE_PATHS = ("scipy.sparse.csc", "scipy.sparse._csc", "scipy.sparse")
 
-    def find_class(self, module: str, name: str) -> Any:
-        if module == "chumpy" or module.startswith("chumpy."):
-            return _stub_class(module, name)
-        if module == "scipy.sparse" or module.startswith("scipy.sparse."):
-            import scipy.sparse
 
-            if hasattr(scipy.sparse, name) and name.endswith(("_matrix", "_array")):
-                return getattr(scipy.sparse, name)
-        if (module, name) in _ALLOWED_GLOBALS:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", DeprecationWarning)
-                return super().find_class(module, name)
-        raise pickle.UnpicklingError(f"unexpected global {module}.{name} in a MANO pickle")
+def _mano_globals() -> dict[tuple[str, str], Any]:
+    """Extra exact globals of a MANO pickle: Python-2 instance rebuilding and ``csc_matrix``."""
+    import scipy.sparse
+
+    extra = dict(RECONSTRUCTOR_GLOBALS)
+    extra.update({(module, "csc_matrix"): scipy.sparse.csc_matrix for module in _SPARSE_PATHS})
+    return extra
+
+
+def _chumpy_stub(module: str, name: str) -> type[_ChumpyStub] | None:
+    """An inert stand-in class for a chumpy class (``chumpy`` / ``chumpy.<sub>``; names without dots)."""
+    if module == "chumpy" or (module.startswith("chumpy.") and module[7:].isidentifier()):
+        return _stub_class(module, name)
+    return None
 
 
 def _resolve(obj: Any, key: str, path: Path) -> Any:
@@ -134,11 +123,12 @@ def read_mano_pickle(path: str | os.PathLike[str]) -> dict[str, Any]:
             f"MANO file not found: {path} (expected MANO_RIGHT.pkl / MANO_LEFT.pkl from "
             "https://mano.is.tue.mpg.de)"
         )
-    data = path.read_bytes()
     try:
-        raw = _MANOUnpickler(io.BytesIO(data), encoding="latin1").load()
-    except Exception as exc:  # corrupt or foreign pickles raise many different types
-        raise ValueError(f"{path}: not a readable MANO pickle ({type(exc).__name__}: {exc})") from exc
+        raw = restricted_load(path, extra_globals=_mano_globals(), resolve=_chumpy_stub)
+    except UnsafePickleError:
+        raise
+    except ValueError as exc:
+        raise ValueError(f"{path}: not a readable MANO pickle ({exc})") from exc
     if not isinstance(raw, Mapping):
         raise ValueError(f"{path}: expected a pickled dict of MANO arrays, got {type(raw).__name__}")
     return {str(k): _resolve(v, str(k), path) for k, v in raw.items()}

@@ -10,13 +10,13 @@ Required keys:
 
 Optional: ``width``/``height`` (top level or in ``camera``); default 346 × 260 (DAVIS346).
 
-Pickles are unpickled with a restricted unpickler that only builds numpy arrays and plain containers
-(``trusted=True`` uses the standard unpickler — only for files you trust).
+Pickles are unpickled with the project's restricted unpickler (:mod:`ev2hands._safe_pickle`), which only
+builds numpy arrays and plain containers and refuses every other global before calling anything
+(``trusted=True`` uses the standard unpickler — it runs any code in the file; only for files you made).
 """
 
 from __future__ import annotations
 
-import io
 import os
 import pickle
 from dataclasses import dataclass
@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ..._safe_pickle import restricted_load
 from ..stream import EventStream
 from ._common import finalize_events, warn
 from .undistort import undistort_events
@@ -32,34 +33,22 @@ from .undistort import undistort_events
 __all__ = ["Ev2HandsRRecording", "load_pickle", "read_ev2hands_r", "read_ev2hands_r_events"]
 
 DEFAULT_WIDTH, DEFAULT_HEIGHT = 346, 260
-_SAFE_BUILTINS = {"dict", "list", "tuple", "set", "frozenset", "int", "float", "complex", "bool", "str",
-                  "bytes", "bytearray", "slice", "range"}  # fmt: skip
-
-
-class _RestrictedUnpickler(pickle.Unpickler):
-    def find_class(self, module: str, name: str) -> Any:
-        if module == "numpy" or module.startswith(("numpy.", "numpy._core")):
-            return super().find_class(module, name)
-        if (module == "builtins" and name in _SAFE_BUILTINS) or (module, name) in {
-            ("_codecs", "encode"),
-            ("collections", "OrderedDict"),
-        }:
-            return super().find_class(module, name)
-        raise pickle.UnpicklingError(
-            f"refusing to load {module}.{name} (pass trusted=True for arbitrary pickles)"
-        )
 
 
 def load_pickle(path: str | os.PathLike[str], trusted: bool = False) -> Any:
-    """Unpickle ``path``; restricted to numpy arrays and builtin containers unless ``trusted``."""
-    data = Path(path).read_bytes()
+    """Unpickle ``path`` with the project's restricted unpickler (:mod:`ev2hands._safe_pickle`: numpy
+    arrays and plain containers only; a refused global raises ``UnsafePickleError`` naming the file and the
+    global, before anything runs). ``trusted=True`` uses the standard unpickler: it runs any code the file
+    holds, so only pass it for files you made yourself."""
+    path = Path(path)
+    if not trusted:
+        return restricted_load(path)
+    data = path.read_bytes()
     if not data:
         raise ValueError(f"{path}: empty file (0 bytes)")
     try:
-        if trusted:
-            return pickle.loads(data)
-        return _RestrictedUnpickler(io.BytesIO(data), encoding="latin1").load()
-    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, ImportError) as err:
+        return pickle.loads(data)
+    except Exception as err:  # corrupt pickles raise many different types
         raise ValueError(f"{path}: cannot unpickle the file ({type(err).__name__}: {err})") from err
 
 
