@@ -1,0 +1,89 @@
+"""``python -m ev2hands.events.stats A [B ...]``: event statistics, one column per source.
+
+Sources: event files (any format ``ev2hands.events.read_events`` reads) or synthetic dataset directories
+(``DIR``, ``DIR:split``, ``DIR:split:action``; ``--per split|action`` expands every directory given).
+Prints a plain table; ``--markdown F`` / ``--json F`` / ``--png F`` also write a Markdown table, a JSON
+``{source: {stat: value}}`` and a panel of 10 ms event frames side by side.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from ev2hands.events.stats import (
+    dataset_sources,
+    event_statistics,
+    format_markdown,
+    format_table,
+    frames_panel,
+    load_source,
+)
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m ev2hands.events.stats", description=__doc__.split("\n")[0]
+    )
+    parser.add_argument(
+        "sources", nargs="+", help="event files or synthetic dataset dirs (DIR[:split[:action]])"
+    )
+    parser.add_argument("--per", choices=("none", "split", "action"), default="none")
+    parser.add_argument("--max-events", type=int, default=None, help="use only the first N events")
+    parser.add_argument("--markdown", type=Path, default=None)
+    parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--png", type=Path, default=None, help="10 ms event frames side by side")
+    args = parser.parse_args(argv)
+    specs: list[str] = []
+    for spec in args.sources:
+        if args.per != "none" and Path(spec).is_dir():
+            specs.extend(dataset_sources(spec, args.per))
+        else:
+            specs.append(spec)
+    columns, sources = {}, []
+    for spec in specs:
+        try:
+            src = load_source(spec)
+            stats = event_statistics(src.stream, max_events=args.max_events)
+        except (ValueError, OSError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        name = src.name
+        while name in columns:
+            name += "'"
+        columns[name] = stats
+        sources.append(src)
+    print(format_table(columns))
+    if args.markdown is not None:
+        _write_atomic(args.markdown, (format_markdown(columns) + "\n").encode())
+    if args.json is not None:
+        _write_atomic(args.json, (json.dumps(columns, indent=1, allow_nan=True) + "\n").encode())
+    if args.png is not None:
+        import io
+
+        from PIL import Image
+
+        buf = io.BytesIO()
+        Image.fromarray(frames_panel(sources)).save(buf, format="PNG")
+        _write_atomic(args.png, buf.getvalue())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
