@@ -36,6 +36,8 @@ __all__ = [
 ]
 
 DEFAULT_CHUNK_EVENTS = 1 << 20
+#: Most windows :func:`window_bounds` materialises at once (about 28 h at a 1 ms stride).
+MAX_WINDOWS = 100_000_000
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,13 @@ def time_window_ends(t_start_us: int, t_end_us: int, window_us: int, stride_us: 
     if span < 0:
         return np.zeros(0, np.int64)
     num = span // int(stride_us) + 1
+    if num > MAX_WINDOWS:
+        raise ValueError(
+            f"a time span of {int(t_end_us) - int(t_start_us)} µs gives {num:,} windows of stride "
+            f"{stride_us} "
+            f"µs (more than {MAX_WINDOWS:,}): the timestamps look corrupt (an outlier far from the others?); "
+            "iter_windows(..., skip_empty=True) walks such a stream lazily"
+        )
     return int(t_start_us) + int(window_us) + np.arange(num, dtype=np.int64) * int(stride_us)
 
 
@@ -156,6 +165,30 @@ def _check_window_args(
     )
 
 
+#: Windows computed per vectorised step of the lazy in-memory iterator.
+_WINDOW_BLOCK = 4096
+
+
+def _nonempty_window_runs(t: np.ndarray, t0: int, window_us: int, stride_us: int, k_max: int) -> np.ndarray:
+    """(R, 2) int64 runs ``[k_a, k_b]`` of time-window indices holding at least one event (sorted, merged).
+
+    Event ``t`` lies in window ``k`` iff ``t0 + k·stride <= t < t0 + window + k·stride``, i.e.
+    ``k_lo = floor((t - t0 - window) / stride) + 1 <= k <= k_hi = floor((t - t0) / stride)``; cost O(N).
+    """
+    rel = t - t0
+    k_lo = np.maximum(np.floor_divide(rel - window_us, stride_us) + 1, 0)
+    k_hi = np.minimum(np.floor_divide(rel, stride_us), k_max)
+    keep = k_lo <= k_hi
+    k_lo, k_hi = k_lo[keep], k_hi[keep]
+    if not len(k_lo):
+        return np.zeros((0, 2), np.int64)
+    # t sorted → k_lo and k_hi non-decreasing; a new run starts where k_lo passes the running end + 1
+    run_end = np.maximum.accumulate(k_hi)
+    starts = np.flatnonzero(np.r_[True, k_lo[1:] > run_end[:-1] + 1])
+    ends = np.r_[starts[1:] - 1, len(k_lo) - 1]
+    return np.stack([k_lo[starts], run_end[ends]], axis=1)
+
+
 def _windows_in_memory(
     stream: EventStream,
     window_us: int,
@@ -167,13 +200,35 @@ def _windows_in_memory(
 ) -> Iterator[Window]:
     if count is not None:
         starts, ends, t_ends = count_window_bounds(stream.t, count, count_stride)
+        for k in range(len(starts)):
+            yield Window(stream[int(starts[k]) : int(ends[k])], int(t_ends[k]), k)
+        return
+    t = _as_time_array(stream.t)
+    if not len(t):
+        return
+    # Lazy: window ends are computed a block at a time (never one array per µs of span), and with
+    # skip_empty only the runs of windows that hold events are visited (time ∝ events, not span).
+    t0, t1 = int(t[0]), int(t[-1]) + 1
+    if t1 - t0 < window_us:
+        return
+    k_max = (t1 - t0 - window_us) // stride_us
+    if skip_empty and min_events is None:
+        runs = _nonempty_window_runs(t, t0, window_us, stride_us, k_max)
     else:
-        starts, ends, t_ends = window_bounds(stream.t, window_us, stride_us, min_events)
-    for k in range(len(starts)):
-        s, e = int(starts[k]), int(ends[k])
-        if skip_empty and e == s:
-            continue
-        yield Window(stream[s:e], int(t_ends[k]), k)
+        runs = np.array([[0, k_max]], dtype=np.int64)
+    for k_a, k_b in runs.tolist():
+        for k0 in range(k_a, k_b + 1, _WINDOW_BLOCK):
+            ks = np.arange(k0, min(k0 + _WINDOW_BLOCK, k_b + 1), dtype=np.int64)
+            ends_t = t0 + window_us + ks * stride_us
+            start_idx = np.searchsorted(t, ends_t - window_us, side="left")
+            end_idx = np.searchsorted(t, ends_t, side="left")
+            if min_events is not None:
+                start_idx = np.minimum(start_idx, np.maximum(end_idx - min_events, 0))
+            for j in range(len(ks)):
+                s, e = int(start_idx[j]), int(end_idx[j])
+                if skip_empty and e == s:
+                    continue
+                yield Window(stream[s:e], int(ends_t[j]), int(ks[j]))
 
 
 class _Buffer:
@@ -261,7 +316,13 @@ def _windows_streamed(
                 i0 = min(i0, max(g1 - min_events, 0) - buf.offset)
             if not (skip_empty and i1 == i0):
                 yield Window(s[i0:i1], t_end_k, k)
-            k += 1
+                k += 1
+            elif i1 < len(s):
+                # empty window: jump to the first window that holds the next event (time ∝ events)
+                t_next = int(s.t[i1])
+                k = max(k + 1, (t_next - t_first - window_us) // stride_us + 1)
+            else:
+                k += 1
         # keep what window k (and later) can need: events from its lower time bound, minus min_events before
         lower = int(np.searchsorted(s.t, t_first + k * stride_us, side="left"))
         buf.drop_before(max(buf.offset + lower - keep_before, buf.offset))

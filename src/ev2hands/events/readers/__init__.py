@@ -145,11 +145,11 @@ def _prepare(
     path: str | os.PathLike[str], format: str | None, options: dict[str, Any], lazy: bool = False
 ) -> tuple[_Format, Path]:
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a directory, expected an event file (one recording)")
     name = detect_format(path, format)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such event file")
-    if path.is_dir():
-        raise ValueError(f"{path}: is a directory, expected an event file")
     if name != "text" and path.stat().st_size == 0:
         raise ValueError(f"{path}: empty file (0 bytes), expected a {name} event file")
     fmt = _get(name)

@@ -26,8 +26,12 @@ import numpy as np
 from ..stream import EventStream
 
 __all__ = [
+    "MAX_SENSOR_SIDE",
+    "TIME_LIMIT_US",
     "EventReaderWarning",
     "atomic_write",
+    "check_coordinates",
+    "check_sensor_size",
     "convert_polarity",
     "convert_time",
     "finalize_events",
@@ -61,13 +65,80 @@ def convert_time(t: np.ndarray, time_unit: str, source: str, field: str = "t") -
                 f"{source}: field '{field}' holds fractional values but time_unit='us'; "
                 "pass time_unit='s' (or 'ms', 'ns') to say what unit the timestamps are in"
             )
-        return np.round(t.astype(np.float64) * TIME_UNITS_TO_US[time_unit]).astype(np.int64)
+        us = np.round(t.astype(np.float64) * TIME_UNITS_TO_US[time_unit])
+        if len(us) and not np.all(np.abs(us) < TIME_LIMIT_US):
+            _time_out_of_range(source, field, t[np.abs(us) >= TIME_LIMIT_US][0], time_unit)
+        return us.astype(np.int64)
+    if t.dtype.kind == "u" and len(t) and int(t.max()) >= TIME_LIMIT_US:
+        _time_out_of_range(source, field, t.max(), time_unit)  # uint64 >= 2^63 would wrap negative
     t = t.astype(np.int64)
     if time_unit == "ns":
         return np.floor_divide(t, 1000)
     if time_unit == "us":
+        if len(t) and (int(t.max()) >= TIME_LIMIT_US or int(t.min()) <= -TIME_LIMIT_US):
+            _time_out_of_range(source, field, t[(t >= TIME_LIMIT_US) | (t <= -TIME_LIMIT_US)][0], time_unit)
         return t
-    return t * int(TIME_UNITS_TO_US[time_unit])
+    scale = int(TIME_UNITS_TO_US[time_unit])
+    limit = TIME_LIMIT_US // scale
+    if len(t) and (int(t.max()) >= limit or int(t.min()) <= -limit):
+        _time_out_of_range(source, field, t[(t >= limit) | (t <= -limit)][0], time_unit)
+    return t * scale
+
+
+#: Timestamps must fit int64 µs with room for window arithmetic: |t| < 2^62 µs (about 146,000 years).
+TIME_LIMIT_US = 1 << 62
+#: Largest sensor side an :class:`EventStream` can hold (uint16 coordinates).
+MAX_SENSOR_SIDE = 1 << 16
+
+
+def _time_out_of_range(source: str, field: str, value: object, time_unit: str) -> None:
+    raise ValueError(
+        f"{source}: field '{field}' holds {value} {time_unit}, outside the range this reader accepts "
+        "(|t| < 2^62 µs in int64); the file is corrupt or the time unit is wrong"
+    )
+
+
+def check_coordinates(arr: np.ndarray, source: str, field: str) -> np.ndarray:
+    """Pixel coordinates (any numeric dtype) → int64; NaN/Inf, fractions and values that would wrap raise."""
+    arr = np.asarray(arr)
+    if arr.dtype == np.bool_ or arr.dtype.kind not in "iuf":
+        raise ValueError(
+            f"{source}: field '{field}' must hold integer pixel coordinates, got dtype {arr.dtype}"
+        )
+    if arr.dtype.kind == "f":
+        if len(arr) and not np.all(np.isfinite(arr)):
+            bad = int(np.flatnonzero(~np.isfinite(arr))[0])
+            raise ValueError(
+                f"{source}: field '{field}' holds a non-finite value ({arr[bad]}) at event {bad}; "
+                "expected integer pixel coordinates"
+            )
+        if np.any(arr != np.round(arr)):
+            raise ValueError(
+                f"{source}: field '{field}' must hold integer pixel coordinates, got fractional values "
+                f"(dtype {arr.dtype})"
+            )
+        if len(arr) and not np.all(np.abs(arr) < 2.0**62):
+            raise ValueError(f"{source}: field '{field}' holds values beyond the int64 range")
+    elif arr.dtype.kind == "u" and arr.dtype.itemsize == 8 and len(arr) and int(arr.max()) >= 1 << 63:
+        raise ValueError(f"{source}: field '{field}' holds values beyond the int64 range")
+    return arr.astype(np.int64, copy=False)
+
+
+def check_sensor_size(width: int, height: int, source: str) -> tuple[int, int]:
+    """``width``/``height`` as ints in ``1..65536`` (coordinates are stored as uint16)."""
+    out = []
+    for name, value in (("width", width), ("height", height)):
+        try:
+            number = int(value)
+        except (TypeError, ValueError, OverflowError) as err:
+            raise ValueError(f"{source}: {name} must be a positive integer, got {value!r}") from err
+        if number != value or not 1 <= number <= MAX_SENSOR_SIDE:
+            raise ValueError(
+                f"{source}: {name}={value!r} is outside 1..{MAX_SENSOR_SIDE} (event coordinates are stored "
+                "as uint16)"
+            )
+        out.append(number)
+    return out[0], out[1]
 
 
 def convert_polarity(p: np.ndarray, coding: str, source: str, field: str = "p") -> np.ndarray:
@@ -115,6 +186,7 @@ def infer_size(
         return int(width), int(height)
     if not len(x):
         raise ValueError(f"{source}: the file has no events, so width and height must be given")
+    x, y = check_coordinates(x, source, "x"), check_coordinates(y, source, "y")
     guessed_w = int(np.max(x)) + 1 if width is None else int(width)
     guessed_h = int(np.max(y)) + 1 if height is None else int(height)
     warn(
@@ -155,14 +227,16 @@ def finalize_events(
             raise ValueError(
                 f"{source}: field '{name}' must be 1-D with {n} entries like 't', got {np.shape(arr)}"
             )
-    for name in ("x", "y"):
-        arr = np.asarray(columns[name])
-        if arr.dtype.kind not in "iu" and not (arr.dtype.kind == "f" and np.all(arr == np.round(arr))):
+    width, height = check_sensor_size(width, height, source)
+    xs = check_coordinates(x, source, "x")
+    ys = check_coordinates(y, source, "y")
+    if label is not None:
+        label = check_coordinates(label, source, "label")
+        if n and (int(label.min()) < 0 or int(label.max()) > 255):
             raise ValueError(
-                f"{source}: field '{name}' must hold integer pixel coordinates, got dtype {arr.dtype}"
+                f"{source}: field 'label' holds values in [{int(label.min())}, {int(label.max())}], "
+                "expected class ids in 0..255 (uint8)"
             )
-    xs = np.asarray(x).astype(np.int64, copy=False)
-    ys = np.asarray(y).astype(np.int64, copy=False)
     if y_origin == "bottom":
         ys = height - 1 - ys
     index = np.arange(n, dtype=np.int64) if return_index else None

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..._safe_pickle import restricted_load
 from ..stream import EventStream
-from ._common import finalize_events, warn
+from ._common import check_coordinates, convert_time, finalize_events, warn
 from .undistort import undistort_events
 
 __all__ = ["Ev2HandsRRecording", "load_pickle", "read_ev2hands_r", "read_ev2hands_r_events"]
@@ -112,13 +112,22 @@ def _events_from_dict(
     if events.dtype.kind not in "iuf":
         raise ValueError(f"{source}: field 'events' must be numeric, got dtype {events.dtype}")
     w, h = _size(data, camera if isinstance(camera, dict) else {}, width, height)
-    x, y = np.rint(events[:, 0]).astype(np.int64), np.rint(events[:, 1]).astype(np.int64)
-    t = np.rint(events[:, 2]).astype(np.int64)
+    if events.dtype.kind == "f":
+        names = ("x", "y", "t", "p", "frame_index")
+        bad = [f"{i} ({name})" for i, name in enumerate(names) if not np.all(np.isfinite(events[:, i]))]
+        if bad:
+            raise ValueError(
+                f"{source}: field 'events' column(s) {', '.join(bad)} hold NaN or infinite values"
+            )
+        events = np.rint(events)
+    x = check_coordinates(events[:, 0], source, "events[:, 0] (x)")
+    y = check_coordinates(events[:, 1], source, "events[:, 1] (y)")
+    t = convert_time(events[:, 2], "us", source, "events[:, 2] (t)")
     p = np.where(events[:, 3] == 1, 1, -1).astype(np.int8)
     stream, index = finalize_events(
         x, y, t, p, w, h, source=source, out_of_bounds=out_of_bounds, sort=sort, return_index=True
     )
-    frame_index = np.rint(events[index, 4]).astype(np.int64)
+    frame_index = check_coordinates(events[index, 4], source, "events[:, 4] (frame_index)")
     return stream, frame_index, camera
 
 

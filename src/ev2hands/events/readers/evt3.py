@@ -268,6 +268,14 @@ def iter_evt3_blocks(
     source = str(path)
     header = read_evt3_header(path)
     header.check_version(source)
+    if not header.fields and (width is None or height is None):
+        with open(path, "rb") as fh:
+            start = fh.read(24)
+        raise ValueError(
+            f"{source}: the content is not EVT 3.0: no '% key value' header (the file starts with {start!r});"
+            " a Prophesee .raw file starts with a header such as '% evt 3.0' (pass width= and height= to "
+            "decode a headerless word stream)"
+        )
     w, h = header.sensor_size()
     w, h = width or w, height or h
     n_bytes = path.stat().st_size - header.data_offset
@@ -285,17 +293,24 @@ def iter_evt3_blocks(
         w, h = infer_size(np.array([xmax]), np.array([ymax]), w, h, source)
     state = new_decoder_state()
     emitted = False
+    num_decoded = 0
     for i, block in enumerate(_iter_word_blocks(path, header.data_offset, n_words, block_words)):
         x, y, t, p, triggers, state = decode_evt3_words(block, state)
         if _triggers is not None:
             _triggers.append(triggers)
         emitted = True
+        num_decoded += len(x) + len(triggers)
         yield finalize_events(
             x, y, t, np.where(p > 0, 1, -1).astype(np.int8), w, h,
             source=f"{source} [word block {i}]", out_of_bounds=out_of_bounds, sort=sort,
         )  # fmt: skip
     if not emitted:
         yield EventStream.empty(w, h)
+    if n_words and not num_decoded and (state[_ORPHANS] or state[_UNKNOWN]):
+        raise ValueError(
+            f"{source}: the content is not EVT 3.0 data: {n_words} word(s) decoded to 0 events "
+            f"({int(state[_UNKNOWN])} of reserved types, {int(state[_ORPHANS])} without an address or time)"
+        )
     _report(source, state, n_bytes % 2 == 1, strict)
 
 

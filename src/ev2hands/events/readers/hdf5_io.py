@@ -118,6 +118,16 @@ class _Layout:
         return len(self.datasets["t"])
 
     def read(self, i0: int, i1: int) -> dict[str, np.ndarray]:
+        try:
+            return self._read(i0, i1)
+        except (OSError, RuntimeError, KeyError) as err:  # h5py: corrupt chunk, bad filter, ...
+            raise ValueError(
+                f"{self.source}: cannot read events {i0}..{min(i1, len(self))} "
+                f"({type(err).__name__}: {err}); "
+                "the file is corrupt or truncated"
+            ) from err
+
+    def _read(self, i0: int, i1: int) -> dict[str, np.ndarray]:
         if self.table is not None:
             k = len(self.columns) if self.columns else 4
             rows = self.table[i0:i1] if self.table.shape[1] == k else self.table[:, i0:i1]
@@ -154,7 +164,10 @@ def iter_hdf5_blocks(
     path = Path(path)
     source = str(path)
     with _open(path) as fh:
-        layout = _Layout(fh, group, columns, source)
+        try:
+            layout = _Layout(fh, group, columns, source)
+        except (OSError, RuntimeError, KeyError, TypeError) as err:
+            raise ValueError(f"{source}: corrupt HDF5 structure ({type(err).__name__}: {err})") from err
         n = len(layout)
         w, h = width or layout.width, height or layout.height
         if w is None or h is None:

@@ -18,8 +18,10 @@ the coordinates with a warning. Lazy reading memory-maps ``.npy`` files; ``.npz`
 from __future__ import annotations
 
 import os
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -125,10 +127,67 @@ def _scalar(value: np.ndarray) -> int:
     return int(np.asarray(value).reshape(-1)[0])
 
 
+def _declared_bytes(fh: Any, source: str) -> int:
+    """Bytes of array data an ``.npy`` header at the current position declares (object dtypes refused)."""
+    try:
+        version = np.lib.format.read_magic(fh)
+        if version == (1, 0):
+            shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+        else:
+            shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+    except (ValueError, OSError, EOFError, SyntaxError) as err:
+        raise ValueError(f"{source}: not a readable numpy file ({err})") from err
+    if dtype.hasobject:
+        raise ValueError(
+            f"{source}: the array has dtype {dtype} (Python objects, stored as a pickle); event files must "
+            "hold numbers only, pickled objects are never loaded"
+        )
+    return int(np.prod(shape, dtype=object)) * dtype.itemsize
+
+
+def check_numpy_sizes(path: Path) -> None:
+    """Compare every array header's declared size with the bytes the file (or zip member) really holds,
+    so a corrupt header gives an error instead of a giant allocation."""
+    source = str(path)
+    if path.suffix.lower() != ".npz":
+        with open(path, "rb") as fh:
+            need = _declared_bytes(fh, source)
+            have = path.stat().st_size - fh.tell()
+        if need > have:
+            raise ValueError(
+                f"{source}: the file is truncated or corrupt: its header declares {need:,} bytes of array "
+                f"data but only {have:,} bytes follow"
+            )
+        return
+    try:
+        archive = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as err:
+        raise ValueError(f"{source}: not a readable numpy file ({err})") from err
+    with archive:
+        for info in archive.infolist():
+            if not info.filename.endswith(".npy"):
+                continue
+            # deflate expands at most ~1032:1; a member claiming more than that is corrupt
+            limit = info.compress_size * 1100 + 4096 if info.compress_type else info.compress_size
+            where = f"{source} [member {info.filename}]"
+            try:
+                with archive.open(info) as fh:
+                    need = _declared_bytes(fh, where)
+                    header = fh.tell()
+            except (zipfile.BadZipFile, OSError, EOFError) as err:
+                raise ValueError(f"{where}: not a readable numpy member ({err})") from err
+            if need + header > min(info.file_size, limit):
+                raise ValueError(
+                    f"{where}: the file is truncated or corrupt: the member's header declares {need:,} bytes "
+                    f"of array data but the member holds {info.file_size - header:,}"
+                )
+
+
 def _load_columns(
     path: Path, columns: str | None, key: str | None, mmap: bool
 ) -> tuple[dict[str, np.ndarray], int | None, int | None]:
     source = str(path)
+    check_numpy_sizes(path)
     try:
         if path.suffix.lower() == ".npz":
             with np.load(path, allow_pickle=False) as npz:
@@ -137,11 +196,14 @@ def _load_columns(
             members = {"": np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)}
     except (OSError, ValueError, EOFError) as err:
         raise ValueError(f"{source}: not a readable numpy file ({err})") from err
-    width = _scalar(members.pop("width")) if "width" in members else None
-    height = _scalar(members.pop("height")) if "height" in members else None
-    if "sensor_size" in members:
-        size = np.asarray(members.pop("sensor_size")).reshape(-1)
-        width, height = int(size[0]), int(size[1])
+    try:
+        width = _scalar(members.pop("width")) if "width" in members else None
+        height = _scalar(members.pop("height")) if "height" in members else None
+        if "sensor_size" in members:
+            size = np.asarray(members.pop("sensor_size")).reshape(-1)
+            width, height = int(size[0]), int(size[1])
+    except (ValueError, TypeError, IndexError, OverflowError) as err:
+        raise ValueError(f"{source}: fields 'width'/'height'/'sensor_size' must be integers ({err})") from err
     if key is not None:
         if key not in members:
             raise ValueError(f"{source}: no array named {key!r}; found {sorted(members)}")

@@ -67,7 +67,14 @@ def read_text(
             break
         first = [tok for tok in _SPLIT.split(lines[0].strip()) if tok]
         if not named and not all(_is_number(tok) for tok in first):
-            columns = "".join(_HEADER_NAMES.get(tok.lower(), "_") for tok in first)
+            names = "".join(_HEADER_NAMES.get(tok.lower(), "_") for tok in first)
+            if not set(names) & set("xytp"):
+                raise ValueError(
+                    f"{source}: the content is not numeric event rows: the first line {lines[0][:60]!r} is "
+                    "neither numbers nor a line of column names (t, x, y, p); expected one event per line "
+                    "as 't x y p'"
+                )
+            columns = names
             named = True
         elif file_w is None and len(first) == 2 and all(tok.isdigit() for tok in first):
             file_w, file_h = int(first[0]), int(first[1])
@@ -91,7 +98,10 @@ def read_text(
     try:
         table = np.loadtxt(io.StringIO(body), dtype=np.float64, ndmin=2)
     except ValueError as err:
-        raise ValueError(f"{source}: malformed event line ({err}); expected {k} numbers per line") from err
+        raise ValueError(
+            f"{source}: the content is not numeric event rows ({err}); expected {k} numbers per line "
+            f"({columns!r})"
+        ) from err
     if table.shape[1] != k:
         raise ValueError(f"{source}: expected {k} columns ({columns!r}) per line, found {table.shape[1]}")
     cols = {COLUMN_LETTERS[c]: table[:, i] for i, c in enumerate(columns) if c != "_"}
@@ -104,13 +114,13 @@ def read_text(
             raise ValueError(f"{source}: field '{name}' must hold integers")
     w, h = infer_size(cols["x"], cols["y"], width or file_w, height or file_h, source)
     return finalize_events(
-        cols["x"].astype(np.int64),
-        cols["y"].astype(np.int64),
+        cols["x"],
+        cols["y"],
         convert_time(cols["t"], time_unit, source),
         convert_polarity(cols["p"].astype(np.int64), polarity_coding, source),
         w,
         h,
-        None if "label" not in cols else cols["label"].astype(np.int64),
+        None if "label" not in cols else cols["label"],
         source=source,
         y_origin=y_origin,
         out_of_bounds=out_of_bounds,
