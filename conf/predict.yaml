@@ -1,0 +1,57 @@
+# python -m ev2hands.predict input=<recording> ckpt_path=<ckpt> output_dir=<dir> [camera=davis240]
+# Tracks both hands at every window step (default 2 ms windows every 1 ms, Ev2Hands-R rule); see
+# docs/tracking.md.
+defaults:
+  - camera: from_file
+  - _self_
+
+input: ???
+ckpt_path: ???
+output_dir: predict_output
+device: cpu
+seed: 0
+progress: true
+
+window:
+  window_us: 2000          # window length, µs
+  stride_us: 1000          # one output row per stride (1 kHz)
+  min_events: 2048         # extend a window backwards to at least this many events (null: off)
+  min_valid_events: 256    # fewer events in the (extended) window -> "no data" (valid = false)
+  max_span_us: 50000       # an extended window reaching back further than this -> "no data"
+  batch_size: 64           # windows per network call
+
+presence:                  # hysteresis on sigmoid(presence_logit), per hand
+  on: 0.6
+  off: 0.4
+
+smoothing:
+  method: one_euro         # one_euro | kalman | none
+  min_cutoff_hz: 1.0       # 1€ cutoff at rest, Hz
+  beta_m: 20.0             # 1€ speed coefficient for metres (joints, transl), Hz per m/s
+  beta_unit: 0.5           # ... for unitless quantities (6D rotation, PCA pose, shape)
+  d_cutoff_hz: 1.0         # derivative cutoff, Hz
+  q_m: 1.0                 # Kalman white-acceleration density for metres, m^2/s^3
+  r_m: 9.0e-06             # Kalman measurement variance for metres, m^2 (3 mm)^2
+  q_unit: 20.0
+  r_unit: 0.01
+
+outputs:
+  table: null              # csv | parquet (parquet needs pyarrow)
+  meshes: null             # ply | obj (one file per kept frame, meshes/) | glb (one file, meshes.glb)
+  mesh_every: 10           # keep every n-th step's meshes
+  video: video.gif         # file name in output_dir (.gif | .mp4 needs imageio-ffmpeg), null = none
+  video_fps: 25
+  playback_rate: 0.1       # recording seconds per video second (0.1 = 10x slow motion)
+  max_video_frames: 300
+
+read:
+  chunk_events: 262144     # events per lazily read chunk
+  options: {}              # reader options, e.g. {columns: xytp, time_unit: ns}
+
+hydra:
+  job:
+    name: predict
+    chdir: false
+  run:
+    dir: ${output_dir}/.hydra
+  output_subdir: null
