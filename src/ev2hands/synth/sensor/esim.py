@@ -25,8 +25,18 @@ Output: a structured array ``x`` uint16, ``y`` uint16, ``t`` int64 µs, ``p`` in
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numba import njit
+
+from ev2hands.synth.sensor.noise import (
+    draw_hot_pixels,
+    flicker_log_gain,
+    flicker_upsample,
+    lowpass_frames,
+    refractory_filter,
+)
 
 __all__ = [
     "EVENT_DTYPE",
@@ -44,6 +54,8 @@ LABELED_EVENT_DTYPE = np.dtype(
 )
 MIN_THRESHOLD = 0.01
 """Lower clamp of per-pixel contrast thresholds (log units)."""
+MAX_REFRACTORY_US = 100_000
+"""Longest accepted refractory period (µs)."""
 
 _NO_EVENT = np.iinfo(np.int64).min
 
@@ -245,6 +257,7 @@ def _emit_pair(
     out_p,
     out_lab,
     n_out,
+    noise_label,
 ):  # type: ignore[no-untyped-def]
     """Sort one pair's signal events by t (stable) and merge its noise events (sorted by t, then pixel).
 
@@ -298,6 +311,7 @@ def _emit_pair(
                 out_p,
                 out_lab,
                 n,
+                noise_label,
             )
             j += 1
         out_x[n] = xs[i]
@@ -326,6 +340,7 @@ def _emit_pair(
             out_p,
             out_lab,
             n,
+            noise_label,
         )
         j += 1
     return n, bins, order
@@ -350,12 +365,15 @@ def _emit_noise(
     out_p,
     out_lab,
     n,
+    noise_label,
 ):  # type: ignore[no-untyped-def]
     out_x[n] = noise_x[j]
     out_y[n] = noise_y[j]
     out_t[n] = noise_t[j]
     out_p[n] = noise_p[j]
-    if use_labels:
+    if use_labels and noise_label >= 0:
+        out_lab[n] = noise_label
+    elif use_labels:
         pix = np.int64(noise_y[j]) * width + noise_x[j]
         out_lab[n] = labels_before[pix] if 2 * (noise_t[j] - t0) <= dt else labels_after[pix]
     return n + 1
@@ -392,6 +410,7 @@ def _esim_kernel(
     out_p,
     out_lab,
     n_out,
+    noise_label,
 ):  # type: ignore[no-untyped-def]
     """Simulate frame pairs ``k_start..K-1`` straight into the output fields ``out_*`` (from ``n_out`` on).
 
@@ -468,14 +487,22 @@ def _esim_kernel(
             out_p,
             out_lab,
             n_out,
+            noise_label,
         )
     return num_pairs, 0, n_out, scratch, bins, order
 
 
 def _noise_for_pair(
-    rng: np.random.Generator, npix: int, t0: int, t1: int, shot_noise_hz: float, leak_hz: float
+    rng: np.random.Generator,
+    npix: int,
+    t0: int,
+    t1: int,
+    shot_noise_hz: float,
+    leak_hz: float,
+    hot_pixels: np.ndarray | None = None,
+    hot_rates: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Shot + leak events of one frame interval (t0, t1]: (pix int64, t int64, p int8), unsorted."""
+    """Shot + leak (+ hot-pixel) events of one frame interval (t0, t1]: (pix int64, t int64, p int8)."""
     dt = t1 - t0
     seconds = dt * 1e-6
     pix, times, pols = [], [], []
@@ -489,6 +516,12 @@ def _noise_for_pair(
         pix.append(rng.integers(0, npix, count))
         times.append(t0 + rng.integers(1, dt + 1, count))
         pols.append(np.ones(count, dtype=np.int8))
+    if hot_pixels is not None and hot_pixels.size:
+        counts = rng.poisson(hot_rates * seconds)
+        count = int(counts.sum())
+        pix.append(np.repeat(hot_pixels, counts))
+        times.append(t0 + rng.integers(1, dt + 1, count))
+        pols.append((2 * rng.integers(0, 2, count) - 1).astype(np.int8))
     if not pix:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int8)
     return np.concatenate(pix), np.concatenate(times), np.concatenate(pols)
@@ -525,6 +558,42 @@ def _check_params(
             raise ValueError(f"'{name}' must be finite and >= 0, got {value}")
     if int(refractory_us) != refractory_us or refractory_us < 0:
         raise ValueError(f"'refractory_us' must be a non-negative integer (µs), got {refractory_us}")
+    if refractory_us > MAX_REFRACTORY_US:
+        raise ValueError(
+            f"'refractory_us' = {refractory_us} µs is longer than {MAX_REFRACTORY_US} µs: a pixel could fire "
+            "at most a few events per second (DVS refractory periods are 0.01-10 ms)"
+        )
+
+
+def _check_sensor_params(
+    cutoff_hz: float,
+    cutoff_min_fraction: float,
+    flicker_hz: float,
+    flicker_depth: float,
+    hot_pixel_fraction: float,
+    hot_pixel_rate_hz: float,
+    noise_label: int | None,
+    log_eps: float,
+) -> None:
+    for name, value in (
+        ("cutoff_hz", cutoff_hz),
+        ("flicker_hz", flicker_hz),
+        ("hot_pixel_rate_hz", hot_pixel_rate_hz),
+    ):
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"'{name}' must be finite and >= 0 (Hz), got {value}")
+    if not (np.isfinite(cutoff_min_fraction) and 0 < cutoff_min_fraction <= 1):
+        raise ValueError(f"'cutoff_min_fraction' must lie in (0, 1], got {cutoff_min_fraction}")
+    if not (np.isfinite(flicker_depth) and 0 <= flicker_depth < 1):
+        raise ValueError(f"'flicker_depth' must lie in [0, 1) (modulation depth), got {flicker_depth}")
+    if not (np.isfinite(hot_pixel_fraction) and 0 <= hot_pixel_fraction <= 1):
+        raise ValueError(
+            f"'hot_pixel_fraction' must lie in [0, 1] (share of pixels), got {hot_pixel_fraction}"
+        )
+    if noise_label is not None and not (int(noise_label) == noise_label and 0 <= noise_label <= 255):
+        raise ValueError(f"'noise_label' must be None or a uint8 class id, got {noise_label}")
+    if not (np.isfinite(log_eps) and log_eps > 0):
+        raise ValueError(f"'log_eps' must be finite and > 0, got {log_eps}")
 
 
 class EventSimulator:
@@ -532,7 +601,17 @@ class EventSimulator:
 
     Usage: ``sim.reset(L0, t0)``, then ``events = sim.step(L1, t1)`` (or ``step_many``) for each new frame;
     the events of interval ``(t_prev, t]`` come back sorted by time. Label maps, if given at ``reset``,
-    must be given with every later frame and add a ``label`` field. Parameters as in :func:`simulate_events`.
+    must be given with every later frame and add a ``label`` field. Parameters as in :func:`simulate_events`,
+    plus the sensor model (keyword-only; all off by default, which is the plain ESIM):
+
+    * ``cutoff_hz`` (Hz, 0 = off) and ``cutoff_min_fraction``: photoreceptor low-pass bandwidth at full
+      intensity and the lowest intensity fraction it scales down to (dim pixels respond slower).
+    * ``flicker_hz`` (Hz; 100/120 for 50/60 Hz mains), ``flicker_depth`` (0..1), ``flicker_phase`` (rad).
+    * ``hot_pixel_fraction`` (share of pixels) and ``hot_pixel_rate_hz`` (median rate, Hz).
+    * ``refractory_noise``: the refractory period also applies to noise events (and to signal events after
+      them).
+    * ``noise_label``: label of shot/leak/hot-pixel events (None: the pixel's label map; 3 = "no class").
+    * ``log_eps``: ε of the frames' ``log(I + ε)`` (to recover ``I`` for the bandwidth).
     """
 
     def __init__(
@@ -546,12 +625,33 @@ class EventSimulator:
         shot_noise_hz: float = 0.0,
         leak_hz: float = 0.0,
         seed: int = 0,
+        *,
+        cutoff_hz: float = 0.0,
+        cutoff_min_fraction: float = 0.05,
+        flicker_hz: float = 0.0,
+        flicker_depth: float = 0.0,
+        flicker_phase: float = 0.0,
+        hot_pixel_fraction: float = 0.0,
+        hot_pixel_rate_hz: float = 0.0,
+        refractory_noise: bool = False,
+        noise_label: int | None = None,
+        log_eps: float = 1e-4,
     ) -> None:
         if int(height) != height or int(width) != width or height <= 0 or width <= 0:
             raise ValueError(
                 f"EventSimulator: 'height'/'width' must be positive integers, got {height}x{width}"
             )
         _check_params(threshold_pos, threshold_neg, refractory_us, threshold_sigma, shot_noise_hz, leak_hz)
+        _check_sensor_params(
+            cutoff_hz,
+            cutoff_min_fraction,
+            flicker_hz,
+            flicker_depth,
+            hot_pixel_fraction,
+            hot_pixel_rate_hz,
+            noise_label,
+            log_eps,
+        )
         self.height, self.width = int(height), int(width)
         self.threshold_pos, self.threshold_neg = float(threshold_pos), float(threshold_neg)
         self.refractory_us = int(refractory_us)
@@ -561,8 +661,21 @@ class EventSimulator:
         self.c_pos, self.c_neg = draw_thresholds(
             self.height, self.width, self.threshold_pos, self.threshold_neg, self.threshold_sigma, self.seed
         )
+        self.cutoff_hz, self.cutoff_min_fraction = float(cutoff_hz), float(cutoff_min_fraction)
+        self.flicker_hz, self.flicker_depth = float(flicker_hz), float(flicker_depth)
+        self.flicker_phase = float(flicker_phase)
+        self.refractory_noise = bool(refractory_noise)
+        self.noise_label = None if noise_label is None else int(noise_label)
+        self._noise_label = -1 if noise_label is None else int(noise_label)
+        self.log_eps = float(log_eps)
+        self.hot_pixels, self.hot_rates = draw_hot_pixels(
+            self.height * self.width, float(hot_pixel_fraction), float(hot_pixel_rate_hz), self.seed
+        )
+        self._flicker = self.flicker_hz > 0.0 and self.flicker_depth > 0.0
+        self._lowpass = self.cutoff_hz > 0.0
         self._per_pixel = self.threshold_sigma > 0.0
-        self._noise = self.shot_noise_hz > 0.0 or self.leak_hz > 0.0
+        self._noise = self.shot_noise_hz > 0.0 or self.leak_hz > 0.0 or self.hot_pixels.size > 0
+        self._post_refractory = self.refractory_noise and self._noise and self.refractory_us > 0
         self._events_per_pair = 4096.0
         self._scratch = (
             np.empty(4096, np.uint16),
@@ -582,6 +695,9 @@ class EventSimulator:
             np.zeros(0, np.int8),
         )
         self._prev: np.ndarray | None = None
+        self._prev_raw: np.ndarray | None = None
+        self._lp_state = np.zeros(0)
+        self._last_any = np.zeros(0, dtype=np.int64)
         self._t_prev = 0
         self._reference = np.zeros(0)
         self._last_t = np.zeros(0, dtype=np.int64)
@@ -648,7 +764,14 @@ class EventSimulator:
         The threshold pattern is kept; the noise random stream restarts from ``seed``.
         """
         frame = self._check_frames(np.asarray(log_frame)[None], "log_frame")[0]
-        self._prev = frame.astype(np.float64)
+        self._prev_raw = frame.astype(np.float64)
+        self._prev = self._prev_raw.copy()
+        if self._flicker:
+            self._prev += flicker_log_gain(
+                np.int64(t_us), self.flicker_hz, self.flicker_depth, self.flicker_phase
+            )
+        self._lp_state = self._prev.copy()
+        self._last_any = np.full(self.height * self.width, _NO_EVENT, dtype=np.int64)
         if reference is None:
             self._reference = self._prev.copy()
         else:
@@ -691,7 +814,36 @@ class EventSimulator:
         lab = self._check_labels(labels, frames.shape[0])
         if (lab is None) != (self._prev_labels is None):
             raise ValueError("'labels' must be given with every frame if and only if given at reset()")
-        return self._simulate(frames, times, lab)
+        if not (self._flicker or self._lowpass or self._post_refractory):
+            return self._simulate(frames, times, lab)
+        raw_last = frames[-1].astype(np.float64)
+        if self._flicker:
+            frames, times, lab = flicker_upsample(
+                self._prev_raw,
+                self._t_prev,
+                frames,
+                times,
+                lab,
+                self._prev_labels,
+                self.flicker_hz,
+                self.flicker_depth,
+                self.flicker_phase,
+            )
+        if self._lowpass:
+            frames = lowpass_frames(
+                frames,
+                times,
+                self._lp_state,
+                self._t_prev,
+                self.cutoff_hz,
+                self.cutoff_min_fraction,
+                self.log_eps,
+            )
+        self._prev_raw = raw_last
+        events = self._simulate(frames, times, lab)
+        if self._post_refractory:
+            events = refractory_filter(events, self.width, self.refractory_us, self._last_any)
+        return events
 
     def _empty(self) -> np.ndarray:
         return np.zeros(0, dtype=LABELED_EVENT_DTYPE if self.with_labels else EVENT_DTYPE)
@@ -702,7 +854,9 @@ class EventSimulator:
         parts_pix, parts_t, parts_p = [], [], []
         t0 = self._t_prev
         for t1 in times.tolist():
-            n_pix, n_t, n_p = _noise_for_pair(self._rng, npix, t0, t1, self.shot_noise_hz, self.leak_hz)
+            n_pix, n_t, n_p = _noise_for_pair(
+                self._rng, npix, t0, t1, self.shot_noise_hz, self.leak_hz, self.hot_pixels, self.hot_rates
+            )
             parts_pix.append(n_pix)
             parts_t.append(n_t)
             parts_p.append(n_p)
@@ -762,6 +916,7 @@ class EventSimulator:
                 out["p"],
                 out["label"] if use_labels else self._no_labels,
                 n_out,
+                self._noise_label,
             )
             if k == num_pairs:
                 break
@@ -795,6 +950,7 @@ class EventSimulator:
                 out["p"],
                 out["label"] if use_labels else self._no_labels,
                 n_out,
+                self._noise_label,
             )
             k += 1
             if k == num_pairs:
@@ -834,6 +990,7 @@ def simulate_events(
     leak_hz: float = 0.0,
     labels: np.ndarray | None = None,
     seed: int = 0,
+    **sensor: Any,
 ) -> np.ndarray:
     """Simulate a DVS on a log-intensity video (numba kernel).
 
@@ -846,6 +1003,10 @@ def simulate_events(
         shot_noise_hz, leak_hz: per-pixel noise event rates (0 = off).
         labels: optional ``(T, H, W)`` uint8 label maps; adds the ``label`` field.
         seed: seeds the threshold pattern and the noise.
+        sensor: the keyword-only sensor-model parameters of :class:`EventSimulator` (``cutoff_hz``,
+            ``cutoff_min_fraction``, ``flicker_hz``, ``flicker_depth``, ``flicker_phase``,
+            ``hot_pixel_fraction``, ``hot_pixel_rate_hz``, ``refractory_noise``, ``noise_label``,
+            ``log_eps``; see :mod:`ev2hands.synth.sensor.noise`).
 
     Returns:
         Structured array (:data:`EVENT_DTYPE` or :data:`LABELED_EVENT_DTYPE`) sorted by ``t``.
@@ -861,6 +1022,7 @@ def simulate_events(
         shot_noise_hz,
         leak_hz,
         seed,
+        **sensor,
     )
     lab = None if labels is None else np.asarray(labels)
     sim.reset(video[0], int(times[0]), None if lab is None else lab[0])
