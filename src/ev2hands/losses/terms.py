@@ -42,6 +42,7 @@ __all__ = [
     "masked_mean",
     "project_points",
     "safe_norm",
+    "zero_masked",
 ]
 
 MM_PER_M = 1000.0
@@ -62,6 +63,16 @@ def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """
     selected = torch.where(mask, values, torch.zeros_like(values))
     return selected.sum() / mask.sum().clamp_min(1).to(values.dtype)
+
+
+def zero_masked(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``values`` with the entries of masked-out leading positions set to 0 (``mask`` broadcast on the right).
+
+    Applied to differences *before* any nonlinearity, so NaN/Inf in an absent hand's prediction or target
+    reaches neither the loss nor the gradient.
+    """
+    expanded = mask.reshape(*mask.shape, *([1] * (values.ndim - mask.ndim)))
+    return torch.where(expanded, values, torch.zeros_like(values))
 
 
 def project_points(points: torch.Tensor, K: torch.Tensor, min_depth_m: float = 0.01) -> torch.Tensor:
@@ -138,8 +149,9 @@ class JointsLoss(LossTerm):
         if self.relative:
             pred = pred[:, :, WRIST + 1 :] - pred[:, :, WRIST : WRIST + 1]
             target = target[:, :, WRIST + 1 :] - target[:, :, WRIST : WRIST + 1]
-        per_hand = safe_norm(pred - target).mean(-1) * MM_PER_M  # (B,2)
-        return masked_mean(per_hand, self.present(batch, pred))
+        mask = self.present(batch, pred)
+        per_hand = safe_norm(zero_masked(pred - target, mask)).mean(-1) * MM_PER_M  # (B,2)
+        return masked_mean(per_hand, mask)
 
 
 class Joints2DLoss(LossTerm):
@@ -169,9 +181,10 @@ class Joints2DLoss(LossTerm):
                 f"loss term '{self.name}': batch['joints_2d'] must be {(*pred.shape[:-1], 2)}, got "
                 f"{tuple(target.shape)}"
             )
-        pixels = project_points(pred, K, self.min_depth_m)
-        per_hand = safe_norm(pixels - target.to(pixels.dtype)).mean(-1)
-        return masked_mean(per_hand, self.present(batch, pred))
+        mask = self.present(batch, pred)
+        pixels = project_points(zero_masked(pred, mask), K, self.min_depth_m)
+        per_hand = safe_norm(zero_masked(pixels - target.to(pixels.dtype), mask)).mean(-1)
+        return masked_mean(per_hand, mask)
 
 
 class ManoParamLoss(LossTerm):
@@ -193,9 +206,9 @@ class ManoParamLoss(LossTerm):
 
     def forward(self, outputs: Mapping[str, Any], batch: Mapping[str, Any]) -> torch.Tensor:
         pred, target = self.pair(outputs, batch, self.key)
-        diff = pred - target
-        per_hand = (diff.abs() if self.kind == "l1" else diff * diff).mean(-1)
         mask = self.present(batch, pred) & _flag(batch, "has_mano", pred)[:, None]
+        diff = zero_masked(pred - target, mask)
+        per_hand = (diff.abs() if self.kind == "l1" else diff * diff).mean(-1)
         return masked_mean(per_hand, mask)
 
 
@@ -253,8 +266,9 @@ class InterhandShapeLoss(LossTerm):
 
     def forward(self, outputs: Mapping[str, Any], batch: Mapping[str, Any]) -> torch.Tensor:
         betas = _get(outputs, "betas", "outputs", self.name)
-        diff = betas[:, 0] - betas[:, 1]
-        return masked_mean((diff * diff).mean(-1), self.present(batch, betas).all(dim=1))
+        both = self.present(batch, betas).all(dim=1)
+        diff = zero_masked(betas[:, 0] - betas[:, 1], both)
+        return masked_mean((diff * diff).mean(-1), both)
 
 
 class InterhandJointsLoss(LossTerm):
@@ -265,8 +279,9 @@ class InterhandJointsLoss(LossTerm):
 
     def forward(self, outputs: Mapping[str, Any], batch: Mapping[str, Any]) -> torch.Tensor:
         pred, target = self.pair(outputs, batch, "joints")
-        diff = (pred[:, 0] - pred[:, 1]) - (target[:, 0] - target[:, 1])
-        return masked_mean((diff * diff).sum(-1).mean(-1), self.present(batch, pred).all(dim=1))
+        both = self.present(batch, pred).all(dim=1)
+        diff = zero_masked((pred[:, 0] - pred[:, 1]) - (target[:, 0] - target[:, 1]), both)
+        return masked_mean((diff * diff).sum(-1).mean(-1), both)
 
 
 class InterhandTranslLoss(LossTerm):
@@ -277,8 +292,8 @@ class InterhandTranslLoss(LossTerm):
 
     def forward(self, outputs: Mapping[str, Any], batch: Mapping[str, Any]) -> torch.Tensor:
         pred, target = self.pair(outputs, batch, "transl")
-        diff = (pred[:, 0] - pred[:, 1]) - (target[:, 0] - target[:, 1])
         mask = self.present(batch, pred).all(dim=1) & _flag(batch, "has_mano", pred)
+        diff = zero_masked((pred[:, 0] - pred[:, 1]) - (target[:, 0] - target[:, 1]), mask)
         return masked_mean((diff * diff).sum(-1), mask)
 
 
@@ -353,8 +368,10 @@ class ManoRegularizer(LossTerm):
     def forward(self, outputs: Mapping[str, Any], batch: Mapping[str, Any]) -> torch.Tensor:
         pose = _get(outputs, "hand_pose", "outputs", self.name)
         betas = _get(outputs, "betas", "outputs", self.name)
+        mask = self.present(batch, pose)
+        pose, betas = zero_masked(pose, mask), zero_masked(betas, mask)
         per_hand = self.reg_pose * (pose * pose).mean(-1) + self.reg_shape * (betas * betas).mean(-1)
-        return masked_mean(per_hand, self.present(batch, pose))
+        return masked_mean(per_hand, mask)
 
 
 class PresenceLoss(LossTerm):
