@@ -15,6 +15,7 @@ import numpy as np
 from .camera import CameraSpec, camera_from_config
 from .outputs import (
     PredictionAccumulator,
+    atomic_file,
     hand_faces,
     write_meshes,
     write_predictions_npz,
@@ -83,7 +84,7 @@ def recording_intrinsics(path: str | os.PathLike[str]) -> np.ndarray | None:
             with np.load(path, allow_pickle=False) as z:
                 if "K" in z.files:
                     return np.asarray(z["K"], np.float64)
-    except (OSError, ValueError):
+    except Exception:
         return None  # the reader reports unreadable files with a clear message
     return None
 
@@ -289,9 +290,8 @@ def track_recording(
     out.realtime_factor = span_s / wall if wall > 0 else 0.0
     out.timings = {k: tracker.timings[k] for k in STAGES}
     out.num_dropped_events = meta["num_dropped_events"]
-    (output_dir / "summary.json").write_text(
-        json.dumps({k: v for k, v in asdict(out).items()}, default=str, indent=1)
-    )
+    summary = json.dumps(asdict(out), default=str, indent=1)
+    atomic_file(output_dir / "summary.json", lambda tmp: tmp.write_text(summary))
     return out
 
 
@@ -318,8 +318,6 @@ def synthetic_test_recording(
 
     from ev2hands.events.readers import write_events
     from ev2hands.events.stream import EventStream
-
-    from .outputs import atomic_file
 
     root = Path(dataset_root)
     manifest_path = root / "manifest.json"
