@@ -254,7 +254,8 @@ class SegmentationLoss(LossTerm):
         per_point = F.cross_entropy(
             logits.reshape(-1, num_classes), target.reshape(-1), ignore_index=IGNORE_INDEX, reduction="none"
         )
-        weights = self.class_weights.to(logits.dtype)[target.clamp_min(0).reshape(-1)] * keep.reshape(-1)
+        class_weights = self.class_weights.to(logits.device, logits.dtype)
+        weights = class_weights[target.clamp_min(0).reshape(-1)] * keep.reshape(-1)
         return (per_point * weights).sum() / weights.sum().clamp_min(torch.finfo(logits.dtype).tiny)
 
 
