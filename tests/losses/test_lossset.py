@@ -223,3 +223,18 @@ def test_every_term_backpropagates(hands, name: str) -> None:
 def test_no_active_term_gives_zero() -> None:
     out = LossSet(weights={n: 0.0 for n in TERM_NAMES})({"joints": torch.zeros(1, 2, 21, 3)}, {})
     assert out.total.item() == 0.0 and out.terms == {} and not math.isnan(out.total.item())
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_cuda_matches_cpu(hands) -> None:
+    batch = make_batch(hands)
+    outputs = make_outputs(hands, batch)
+    expected = LossSet.synthetic()(outputs, batch)
+    device = torch.device("cuda")
+    cuda_batch = {k: v.to(device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
+    cuda_outputs = {k: v.detach().to(device).requires_grad_() for k, v in outputs.items()}
+    got = LossSet.synthetic().to(device)(cuda_outputs, cuda_batch)
+    for name, value in expected.terms.items():
+        assert got.terms[name].device.type == "cuda"
+        assert got.terms[name].item() == pytest.approx(value.item(), rel=1e-4, abs=1e-6), name
+    got.total.backward()

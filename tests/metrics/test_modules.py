@@ -136,3 +136,20 @@ def test_segmentation_metrics_merge_batches() -> None:
     for key, value in expected.items():
         assert float(values[key]) == pytest.approx(value)
     assert np.isfinite(float(values["seg_miou"]))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_cuda_metrics_match_cpu(meshes) -> None:
+    vertices, _, _ = meshes
+    pred, gt, present = random_batch(4, 5)
+    cpu, gpu = HandPoseMetrics(), HandPoseMetrics().to("cuda")
+    cpu.update(pred, gt, present, pred_vertices=vertices)
+    gpu.update(pred.cuda(), gt.cuda(), present.cuda(), pred_vertices=vertices.cuda())
+    expected, got = cpu.compute(), gpu.compute()
+    for key, value in expected.items():
+        assert float(got[key]) == pytest.approx(float(value), rel=1e-9, nan_ok=True), key
+    seg_cpu, seg_gpu = SegmentationMetrics(), SegmentationMetrics().to("cuda")
+    logits, labels = torch.randn(2, 30, 4), torch.randint(0, 4, (2, 30))
+    seg_cpu.update(logits, labels)
+    seg_gpu.update(logits.cuda(), labels.cuda())
+    assert float(seg_gpu.compute()["seg_miou"]) == pytest.approx(float(seg_cpu.compute()["seg_miou"]))
