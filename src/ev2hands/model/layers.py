@@ -1,0 +1,284 @@
+"""PointNet++ building blocks on channels-last tensors, with an exact fast inference path.
+
+Every "1×1 conv" is a :class:`PointwiseLayer` (``nn.Linear`` + ``BatchNorm1d`` + ReLU) applied to rows of a
+``(M, C)`` matrix. Two pieces of exact algebra remove work, in training and inference alike:
+
+* **Grouped first layer once per point.** The first layer of a set-abstraction MLP is linear in its input
+  ``[f_j, x_j − c]``: ``W [f_j; x_j − c] + b = (W_f f_j + W_x x_j) − (W_x c − b)``. It is evaluated once per
+  input point and once per centroid, and the grouping gathers the result (``N`` rows instead of
+  ``S·K``; for the backbone's SA2 that is 512 rows instead of 24,576 per sample).
+* **Feature propagation's first layer before interpolating.** Interpolation is linear with weights summing
+  to 1, so ``W_2 · interp(p_2) = interp(W_2 p_2)``: the coarse features are projected before they are
+  spread to the fine points.
+
+In eval mode with gradients off (and :meth:`~ev2hands.model.Ev2HandsNet.fuse_for_inference` not disabled)
+batch-norm is folded into the preceding linear layer, the grouped MLPs run in cache-sized blocks of
+centroids with in-place ReLUs, and the max over neighbours is taken before the last bias and ReLU
+(``max_k relu(W h_k + b) = relu(max_k W h_k + b)``, ReLU and ``+b`` being monotonic). The first layer and
+the interpolation stay in float32 under autocast (the ``W_x x_j − W_x c`` difference would lose precision
+in bfloat16).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from ev2hands.model.pointnet2 import index_points, interpolation_weights, three_nn
+
+__all__ = ["FeaturePropagation", "MLPHead", "PointwiseLayer", "SetAbstraction", "SharedMLP"]
+
+#: Rows (centroids × neighbours) of one block of the fused grouped MLP (≈ 1–4 MiB per activation).
+GROUP_BLOCK_ROWS = 8192
+
+
+def _fp32(device: torch.device) -> torch.autocast:
+    return torch.autocast(device_type=device.type, enabled=False)
+
+
+class PointwiseLayer(nn.Module):
+    """``Linear(c_in → c_out)`` then BN and ReLU, on rows ``(M, c_in)``.
+
+    ``order="bn_relu"``: linear → BN → ReLU (PointNet++ MLPs); ``"relu_bn"``: linear → ReLU → BN (the
+    official heads).
+    """
+
+    def __init__(self, c_in: int, c_out: int, bn: bool = True, relu: bool = True, order: str = "bn_relu"):
+        super().__init__()
+        if order not in ("bn_relu", "relu_bn"):
+            raise ValueError(f"order must be 'bn_relu' or 'relu_bn', got {order!r}")
+        self.linear = nn.Linear(c_in, c_out)
+        self.bn = nn.BatchNorm1d(c_out) if bn else None
+        self.relu = relu
+        self.order = order
+
+    def forward(self, x: Tensor) -> Tensor:
+        y = self.linear(x)
+        if self.order == "relu_bn" and self.relu:
+            y = F.relu(y)
+        if self.bn is not None:
+            y = self.bn(y.reshape(-1, y.shape[-1])).view(y.shape)
+        if self.order == "bn_relu" and self.relu:
+            y = F.relu(y)
+        return y
+
+    def folded(self) -> tuple[Tensor, Tensor]:
+        """Weight ``(c_out, c_in)`` and bias ``(c_out,)`` with the eval BN folded in (``bn_relu`` only)."""
+        w, b = self.linear.weight, self.linear.bias
+        if self.bn is None:
+            return w, b
+        if self.order != "bn_relu":
+            raise ValueError("only a linear → BN layer can be folded")
+        bn = self.bn
+        scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+        return w * scale[:, None], (b - bn.running_mean) * scale + bn.bias
+
+
+class SharedMLP(nn.Module):
+    """A stack of :class:`PointwiseLayer` (linear → BN → ReLU) of the given widths."""
+
+    def __init__(self, c_in: int, widths: Sequence[int]):
+        super().__init__()
+        if not widths:
+            raise ValueError("an MLP needs at least one layer width")
+        chans = [c_in, *widths]
+        self.layers = nn.ModuleList(PointwiseLayer(a, b) for a, b in itertools.pairwise(chans))
+
+    @property
+    def out_channels(self) -> int:
+        return self.layers[-1].linear.out_features
+
+    def forward(self, x: Tensor, fused: bool = False, start: int = 0) -> Tensor:
+        """Layers ``start..`` on rows ``(..., C)``; ``fused``: folded BN, in-place ReLU (no autograd)."""
+        for layer in self.layers[start:]:
+            if fused:
+                w, b = layer.folded()
+                shape = x.shape
+                x = torch.addmm(b, x.reshape(-1, shape[-1]), w.t()).relu_().view(*shape[:-1], -1)
+            else:
+                x = layer(x)
+        return x
+
+
+class MLPHead(nn.Module):
+    """``[Linear → ReLU → BN → Dropout] × len(hidden)`` then a last ``Linear`` (optionally → BN).
+
+    The official seg head, query branch and regressor head have this form (per point, or on one vector).
+    """
+
+    def __init__(
+        self, c_in: int, hidden: Sequence[int], c_out: int, dropout: float = 0.0, final_bn: bool = False
+    ):
+        super().__init__()
+        chans = [c_in, *hidden]
+        layers = [PointwiseLayer(a, b, order="relu_bn") for a, b in itertools.pairwise(chans)]
+        layers.append(PointwiseLayer(chans[-1], c_out, bn=final_bn, relu=False))
+        self.layers = nn.ModuleList(layers)
+        self.dropout = nn.Dropout(dropout) if dropout > 0 else nn.Identity()
+
+    @property
+    def last(self) -> nn.Linear:
+        return self.layers[-1].linear
+
+    def forward(self, x: Tensor) -> Tensor:
+        shape = x.shape
+        x = x.reshape(-1, shape[-1])
+        for layer in self.layers[:-1]:
+            x = self.dropout(layer(x))
+        return self.layers[-1](x).view(*shape[:-1], -1)
+
+
+class SetAbstraction(nn.Module):
+    """Multi-scale-grouping set abstraction (SA-MSG) on given centroids and neighbour indices.
+
+    Each scale groups ``[features, xyz − centroid]`` of its ``nsample`` neighbours, runs its MLP and takes
+    the max over neighbours; the scales are concatenated. Sampling and ball queries are done by the caller
+    (:class:`~ev2hands.model.Ev2HandsNet` shares them between layers), so ``forward`` takes the indices.
+    """
+
+    def __init__(
+        self,
+        npoint: int,
+        radii: Sequence[float],
+        nsamples: Sequence[int],
+        in_channels: int,
+        mlps: Sequence[Sequence[int]],
+    ):
+        super().__init__()
+        if not len(radii) == len(nsamples) == len(mlps):
+            raise ValueError("radii, nsamples and mlps must have the same length (one per scale)")
+        self.npoint = int(npoint)
+        self.radii = tuple(float(r) for r in radii)
+        self.nsamples = tuple(int(k) for k in nsamples)
+        self.in_channels = int(in_channels)
+        self.mlps = nn.ModuleList(SharedMLP(in_channels + 3, m) for m in mlps)
+
+    @property
+    def out_channels(self) -> int:
+        return sum(m.out_channels for m in self.mlps)
+
+    def specs(self) -> list[tuple[int, float, int]]:
+        """``(num_centroids, radius, nsample)`` of every scale, for :func:`ball_query_multi`."""
+        return [(self.npoint, r, k) for r, k in zip(self.radii, self.nsamples)]
+
+    def forward(
+        self, xyz: Tensor, feats: Tensor, new_xyz: Tensor, groups: Sequence[Tensor], fused: bool = False
+    ) -> Tensor:
+        """``xyz (B,N,3)``, ``feats (B,N,C)``, ``new_xyz (B,S,3)``, ``groups[i] (B,S,K_i)`` → ``(B,S,ΣC)``."""
+        outs = [_grouped_mlp(mlp, xyz, feats, new_xyz, idx, fused) for mlp, idx in zip(self.mlps, groups)]
+        return torch.cat(outs, dim=-1)
+
+
+def _grouped_mlp(
+    mlp: SharedMLP, xyz: Tensor, feats: Tensor, new_xyz: Tensor, idx: Tensor, fused: bool
+) -> Tensor:
+    batch, num, chans = feats.shape
+    rows, nsample = idx.shape[1], idx.shape[2]
+    first = mlp.layers[0]
+    w, b = first.folded() if fused else (first.linear.weight, first.linear.bias)
+    with _fp32(feats.device):
+        w = w.float()
+        w_x = w[:, chans:]
+        per_point = F.linear(feats.float(), w[:, :chans]) + F.linear(xyz.float(), w_x)  # (B, N, C1)
+        per_centroid = F.linear(new_xyz.float(), w_x) - b.float()  # (B, S, C1)
+    c1 = per_point.shape[-1]
+    flat_idx = (idx + torch.arange(batch, device=idx.device).view(-1, 1, 1) * num).view(batch * rows, nsample)
+    point_rows = per_point.view(batch * num, c1)
+    centroid_rows = per_centroid.view(batch * rows, c1)
+    if not fused:
+        h = point_rows.index_select(0, flat_idx.reshape(-1)).view(batch * rows, nsample, c1)
+        h = (h - centroid_rows[:, None, :]).view(-1, c1)
+        if first.bn is not None:
+            h = first.bn(h)
+        h = F.relu(h)
+        h = mlp(h, start=1)
+        return h.view(batch, rows, nsample, -1).amax(dim=2)
+
+    last = mlp.layers[-1]
+    w_last, b_last = last.folded()
+    hidden = [layer.folded() for layer in mlp.layers[1:-1]]
+    out = torch.empty(batch * rows, mlp.out_channels, dtype=torch.float32, device=feats.device)
+    step = max(1, GROUP_BLOCK_ROWS // nsample)
+    single = len(mlp.layers) == 1
+    for s0 in range(0, batch * rows, step):
+        s1 = min(s0 + step, batch * rows)
+        g = point_rows.index_select(0, flat_idx[s0:s1].reshape(-1)).view(s1 - s0, nsample, c1)
+        g.sub_(centroid_rows[s0:s1, None, :])
+        if single:  # the first layer is also the last: max before ReLU
+            out[s0:s1] = g.amax(dim=1).relu_()
+            continue
+        h = g.relu_().view(-1, c1)
+        for wh, bh in hidden:
+            h = torch.addmm(bh, h, wh.t()).relu_()
+        h = torch.mm(h, w_last.t()).view(s1 - s0, nsample, -1).amax(dim=1)
+        out[s0:s1] = (h.float() + b_last).relu_()
+    return out.view(batch, rows, -1)
+
+
+class GlobalSetAbstraction(nn.Module):
+    """Group-all SA: MLP on ``[features, xyz]`` of every point, then the max over points → ``(B, C)``."""
+
+    def __init__(self, in_channels: int, widths: Sequence[int]):
+        super().__init__()
+        self.mlp = SharedMLP(in_channels + 3, widths)
+
+    @property
+    def out_channels(self) -> int:
+        return self.mlp.out_channels
+
+    def forward(self, xyz: Tensor, feats: Tensor, fused: bool = False) -> Tensor:
+        x = torch.cat([feats, xyz.to(feats.dtype)], dim=-1)
+        return self.mlp(x, fused=fused).amax(dim=1)
+
+
+class FeaturePropagation(nn.Module):
+    """Feature propagation: 3-NN inverse squared-distance interpolation of coarse features, concatenated
+    after the fine features ``[points1, interp(points2)]``, then an MLP. One coarse point → broadcast."""
+
+    def __init__(self, in1: int, in2: int, widths: Sequence[int]):
+        super().__init__()
+        self.in1 = int(in1)
+        self.mlp = SharedMLP(in1 + in2, widths)
+
+    @property
+    def out_channels(self) -> int:
+        return self.mlp.out_channels
+
+    def forward(
+        self, xyz1: Tensor, xyz2: Tensor, points1: Tensor | None, points2: Tensor, fused: bool = False
+    ) -> Tensor:
+        """``xyz1 (B,N,3)`` fine, ``xyz2 (B,S,3)`` coarse, ``points1 (B,N,C1)|None``, ``points2 (B,S,C2)``."""
+        first = self.mlp.layers[0]
+        w, b = first.folded() if fused else (first.linear.weight, first.linear.bias)
+        batch, num = xyz1.shape[:2]
+        with _fp32(xyz1.device):
+            w = w.float()
+            coarse = F.linear(points2.float(), w[:, self.in1 :])  # (B, S, C')
+            if points2.shape[1] == 1:
+                h = coarse.expand(batch, num, coarse.shape[-1])
+            else:
+                dist, idx = three_nn(xyz1, xyz2)
+                h = _interpolate(coarse, idx, interpolation_weights(dist))
+            h = h + b.float()
+            if points1 is not None:
+                h = h + F.linear(points1.float(), w[:, : self.in1])
+        if fused:
+            h = h.relu()
+        else:
+            if first.bn is not None:
+                h = first.bn(h.reshape(-1, h.shape[-1])).view(h.shape)
+            h = F.relu(h)
+        return self.mlp(h, fused=fused, start=1)
+
+
+def _interpolate(coarse: Tensor, idx: Tensor, weight: Tensor) -> Tensor:
+    out = None
+    for k in range(idx.shape[-1]):
+        term = index_points(coarse, idx[..., k]) * weight[..., k : k + 1]
+        out = term if out is None else out + term
+    assert out is not None
+    return out

@@ -1,0 +1,212 @@
+"""PointNet++ point operations in pure torch (CPU and CUDA, no compiled extension).
+
+All point sets are channels-last: coordinates ``(B, N, 3)`` in the normalised (x', y', t') space, features
+``(B, N, C)``. Index tensors are int64.
+
+* :func:`farthest_point_sample` — FPS vectorised over the batch, **deterministic start at index 0**; the
+  result for ``S`` points is the prefix of the result for any larger ``S`` (used to share one FPS between
+  the backbone and the hand regressors).
+* :func:`ball_query` / :func:`ball_query_multi` — the first ``K`` point indices *in index order* within
+  radius ``r`` (``d² ≤ r²``), padded with the first one, as PointNet++ (yanx27) defines it, computed with a
+  cumulative count over the in-ball mask on cache-sized blocks instead of a full sort.
+* :func:`index_points` — grouping by advanced indexing.
+* :func:`three_nn` / :func:`three_interpolate` — 3-NN inverse squared-distance interpolation (feature
+  propagation) by three first-occurrence ``argmin`` passes instead of a full sort.
+
+Squared distances are always ``(dx·dx + dy·dy) + dz·dz`` of coordinate differences (:func:`square_distance`):
+exact and non-negative, and bit-identical however the work is blocked, which is what makes the fast ops
+return *exactly* the indices of the straightforward ones in :mod:`ev2hands.model.reference`. (The official
+code expands ``|a|² + |b|² − 2a·b``, which can go slightly negative; decisions at the ball's border can
+therefore differ from it at the 1e-7 level.)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor
+
+__all__ = [
+    "ball_query",
+    "ball_query_multi",
+    "farthest_point_sample",
+    "index_points",
+    "interpolation_weights",
+    "square_distance",
+    "three_interpolate",
+    "three_nn",
+]
+
+#: Elements of one distance block in the ball query (≈ 4 MiB of float32: stays in cache).
+BLOCK_ELEMENTS = 1 << 20
+
+
+def _check_xyz(name: str, xyz: Tensor) -> None:
+    if not isinstance(xyz, Tensor) or xyz.ndim != 3 or xyz.shape[-1] != 3 or not xyz.is_floating_point():
+        raise ValueError(
+            f"{name} must be a float tensor of shape (B, N, 3), got {getattr(xyz, 'shape', xyz)}"
+        )
+
+
+def square_distance(src: Tensor, dst: Tensor) -> Tensor:
+    """Squared Euclidean distances ``(B, S, N)`` between ``src (B, S, 3)`` and ``dst (B, N, 3)``.
+
+    Computed as ``(dx·dx + dy·dy) + dz·dz`` with separate IEEE multiplies and adds (no fused multiply-add),
+    so every element is the same whatever block of rows or batch it is computed in.
+    """
+    out: Tensor | None = None
+    for c in range(3):
+        diff = src[:, :, None, c] - dst[:, None, :, c]
+        diff = diff * diff
+        out = diff if out is None else out.add_(diff)
+    assert out is not None
+    return out
+
+
+def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
+    """Farthest point sampling: indices ``(B, npoint)`` int64, starting from point 0 of every cloud.
+
+    Iteration ``i`` picks ``argmax_j min_{s<i} |p_j − p_s|²`` (first index on ties), all clouds of the batch
+    at once; ``npoint`` sequential steps of a few planar ``(B, N)`` ops each.
+    """
+    _check_xyz("xyz", xyz)
+    batch, num, _ = xyz.shape
+    if not isinstance(npoint, int) or not 1 <= npoint <= num:
+        raise ValueError(f"npoint must be an int in 1..{num} (the number of points), got {npoint!r}")
+    planar = xyz.detach().permute(2, 0, 1).contiguous()  # (3, B, N)
+    px, py, pz = planar[0], planar[1], planar[2]
+    flat = planar.view(3, batch * num)
+    offsets = torch.arange(batch, device=xyz.device) * num
+    out = torch.empty(npoint, batch, dtype=torch.long, device=xyz.device)
+    dist = torch.full((batch, num), 1e10, dtype=xyz.dtype, device=xyz.device)
+    far = torch.zeros(batch, dtype=torch.long, device=xyz.device)
+    flat_idx = torch.empty_like(far)
+    cen = torch.empty(3, batch, dtype=xyz.dtype, device=xyz.device)
+    for i in range(npoint):
+        out[i] = far
+        if i == npoint - 1:
+            break
+        torch.add(far, offsets, out=flat_idx)
+        torch.index_select(flat, 1, flat_idx, out=cen)
+        c = cen.unsqueeze(-1)  # (3, B, 1)
+        dx = px - c[0]
+        d = dx.mul_(dx)
+        dy = py - c[1]
+        d.add_(dy.mul_(dy))
+        dz = pz - c[2]
+        d.add_(dz.mul_(dz))
+        torch.minimum(dist, d, out=dist)
+        torch.argmax(dist, dim=-1, out=far)
+    return out.t().contiguous()
+
+
+def index_points(points: Tensor, idx: Tensor) -> Tensor:
+    """Gather ``points (B, N, C)`` at ``idx (B, ...)`` → ``(B, ..., C)``."""
+    batch = points.shape[0]
+    flat = idx + torch.arange(batch, device=idx.device).view(-1, *([1] * (idx.ndim - 1))) * points.shape[1]
+    return points.reshape(-1, points.shape[-1]).index_select(0, flat.reshape(-1)).view(*idx.shape, -1)
+
+
+def _blocks(batch: int, rows: int, cols: int) -> list[tuple[int, int, int, int]]:
+    """(b0, b1, s0, s1) blocks of a (batch, rows, cols) matrix with about BLOCK_ELEMENTS entries each."""
+    per_sample = rows * cols
+    if per_sample <= BLOCK_ELEMENTS:
+        step = max(1, BLOCK_ELEMENTS // max(per_sample, 1))
+        return [(b, min(b + step, batch), 0, rows) for b in range(0, batch, step)]
+    step = max(1, BLOCK_ELEMENTS // max(cols, 1))
+    return [(b, b + 1, s, min(s + step, rows)) for b in range(batch) for s in range(0, rows, step)]
+
+
+def _ball_block(d: Tensor, radius: float, nsample: int, out: Tensor) -> None:
+    """First ``nsample`` in-ball indices of each row of ``d (b, s, N)`` into ``out (b, s, K)``."""
+    num = d.shape[-1]
+    mask = d <= radius * radius
+    rank = torch.cumsum(mask, dim=-1, dtype=torch.int16 if num < 32767 else torch.int32)
+    keep = mask.logical_and_(rank <= nsample).view(-1)
+    flat = keep.nonzero().squeeze(1)  # flat (row·N + n), rows and n ascending
+    row = torch.div(flat, num, rounding_mode="floor")
+    slot = rank.view(-1)[flat].long() - 1
+    dense = torch.zeros(out.numel(), dtype=torch.long, device=d.device)
+    dense[row * nsample + slot] = flat - row * num
+    dense = dense.view(out.shape)
+    count = rank[..., -1:].long()
+    first = dense[..., :1]
+    arange = torch.arange(nsample, device=d.device)
+    out.copy_(torch.where(arange < count, dense, first))
+
+
+def ball_query_multi(xyz: Tensor, new_xyz: Tensor, specs: Sequence[tuple[int, float, int]]) -> list[Tensor]:
+    """Several ball queries on the same points and centroids, sharing the distance blocks.
+
+    ``specs``: ``(num_centroids, radius, nsample)`` each; a query uses the first ``num_centroids`` rows of
+    ``new_xyz (B, S, 3)``. Returns one ``(B, num_centroids, nsample)`` int64 tensor per spec. Requests with
+    the same radius are answered from one query with the largest ``K`` (the first ``K`` in index order is a
+    prefix of the first ``K' > K``). A ball without any point (impossible when the centroids are input
+    points) gives index 0.
+    """
+    _check_xyz("xyz", xyz)
+    _check_xyz("new_xyz", new_xyz)
+    batch, num, _ = xyz.shape
+    rows_total = new_xyz.shape[1]
+    merged: dict[float, list[int]] = {}
+    for rows, radius, nsample in specs:
+        if not 1 <= rows <= rows_total or not 1 <= nsample or radius <= 0:
+            raise ValueError(
+                f"bad ball query spec (num_centroids, radius, nsample) = {(rows, radius, nsample)}"
+            )
+        entry = merged.setdefault(float(radius), [0, 0])
+        entry[0], entry[1] = max(entry[0], rows), max(entry[1], nsample)
+    results = {
+        r: torch.empty(batch, rows, k, dtype=torch.long, device=xyz.device) for r, (rows, k) in merged.items()
+    }
+    max_rows = max(rows for rows, _ in merged.values())
+    xyz_d, new_d = xyz.detach(), new_xyz.detach()
+    for b0, b1, s0, s1 in _blocks(batch, max_rows, num):
+        d = square_distance(new_d[b0:b1, s0:s1], xyz_d[b0:b1])
+        for r, (rows, k) in merged.items():
+            if s0 < rows:
+                e = min(s1, rows)
+                _ball_block(d[:, : e - s0], r, k, results[r][b0:b1, s0:e])
+    return [results[float(r)][:, :rows, :k] for rows, r, k in specs]
+
+
+def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor) -> Tensor:
+    """First ``nsample`` indices (index order) of ``xyz (B, N, 3)`` within ``radius`` of each centroid.
+
+    ``new_xyz (B, S, 3)`` → ``(B, S, nsample)`` int64; rows with fewer points are padded with their first.
+    """
+    return ball_query_multi(xyz, new_xyz, [(new_xyz.shape[1], radius, nsample)])[0]
+
+
+def three_nn(xyz1: Tensor, xyz2: Tensor) -> tuple[Tensor, Tensor]:
+    """The 3 nearest points of ``xyz2 (B, S, 3)`` for each point of ``xyz1 (B, N, 3)``.
+
+    Returns squared distances and indices ``(B, N, k)``, ``k = min(3, S)``, nearest first (ties: lowest
+    index first), by ``k`` first-occurrence ``argmin`` passes.
+    """
+    _check_xyz("xyz1", xyz1)
+    _check_xyz("xyz2", xyz2)
+    d = square_distance(xyz1.detach(), xyz2.detach())
+    k = min(3, xyz2.shape[1])
+    idx = []
+    dist = []
+    for i in range(k):
+        j = d.argmin(dim=-1, keepdim=True)
+        dist.append(d.gather(-1, j))
+        idx.append(j)
+        if i < k - 1:
+            d.scatter_(-1, j, float("inf"))
+    return torch.cat(dist, -1), torch.cat(idx, -1)
+
+
+def interpolation_weights(dist: Tensor) -> Tensor:
+    """Inverse squared-distance weights ``1/(d² + 1e-8)``, normalised over the last axis."""
+    recip = 1.0 / (dist + 1e-8)
+    return recip / recip.sum(-1, keepdim=True)
+
+
+def three_interpolate(points: Tensor, idx: Tensor, weight: Tensor) -> Tensor:
+    """Weighted sum of ``points (B, S, C)`` at ``idx (B, N, k)`` with ``weight (B, N, k)`` → ``(B, N, C)``."""
+    gathered = index_points(points, idx)  # (B, N, k, C)
+    return (gathered * weight.unsqueeze(-1).to(gathered.dtype)).sum(2)

@@ -1,0 +1,1 @@
+"""Tests of ev2hands.model."""

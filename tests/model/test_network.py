@@ -1,0 +1,251 @@
+"""Ev2HandsNet / LNESNet: outputs, variants, attention, parameter count, checkpoint contents, prior and
+the fused inference path against the straightforward reference."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from ev2hands.hands import load_hand_model
+from ev2hands.model import Ev2HandsNet, FeatureWiseAttention, LNESNet, matrix_to_rot6d, rot6d_to_matrix
+from ev2hands.model.reference import reference_forward
+from tests.model.conftest import make_points, randomize_for_comparison
+
+HAND_KEYS = {"global_orient", "hand_pose", "betas", "transl", "presence_logit", "joints", "vertices"}
+
+
+def _check_hand_outputs(out: dict[str, torch.Tensor], batch: int, pca: int = 6) -> None:
+    shapes = {
+        "global_orient": (batch, 2, 3),
+        "hand_pose": (batch, 2, pca),
+        "betas": (batch, 2, 10),
+        "transl": (batch, 2, 3),
+        "presence_logit": (batch, 2),
+        "joints": (batch, 2, 21, 3),
+        "vertices": (batch, 2, 778, 3),
+    }
+    for key, shape in shapes.items():
+        assert tuple(out[key].shape) == shape, key
+        assert torch.isfinite(out[key]).all(), key
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(in_channels=5),
+        dict(in_channels=4),
+        dict(in_channels=5, attention="none"),
+        dict(in_channels=5, rotation="rot6d"),
+        dict(in_channels=5, num_pca_comps=10),
+    ],
+    ids=["ec", "raw", "no_attention", "rot6d", "pca10"],
+)
+def test_forward_shapes(kwargs: dict) -> None:
+    net = Ev2HandsNet(size="small", **kwargs)
+    points = make_points(2, 384, kwargs["in_channels"])
+    out = net(points)
+    _check_hand_outputs(out, 2, kwargs.get("num_pca_comps", 6))
+    assert out["seg_logits"].shape == (2, 384, 4)
+    if kwargs.get("rotation") == "rot6d":
+        assert out["rot6d"].shape == (2, 2, 6)
+    out["joints"].sum().backward()  # differentiable end to end
+    assert net.sa1.mlps[0].layers[0].linear.weight.grad is not None
+
+
+def test_presence_off_and_lnes() -> None:
+    out = Ev2HandsNet(size="small", presence=False).eval()(make_points(1, 256))
+    assert "presence_logit" not in out and out["joints"].shape == (1, 2, 21, 3)
+    net = LNESNet(size="small")
+    out = net(torch.rand(2, 2, 65, 87))
+    _check_hand_outputs(out, 2)
+    assert "seg_logits" not in out
+    with pytest.raises(ValueError, match="channels"):
+        net(torch.rand(1, 3, 32, 32))
+
+
+def test_lnes_paper_is_resnet18_sized() -> None:
+    net = LNESNet(size="paper", rotation="rot6d")
+    backbone = sum(p.numel() for n, p in net.named_parameters() if not n.startswith("heads"))
+    # torchvision's resnet18 has 11,689,512 parameters: minus its 3-channel stem conv (64·3·49) and fc
+    # (512·1000 + 1000), plus our 2-channel stem conv (64·2·49).
+    assert backbone == 11_689_512 - 64 * 3 * 49 - 513_000 + 64 * 2 * 49
+    out = net.eval()(torch.rand(1, 2, 64, 64))
+    assert out["rot6d"].shape == (1, 2, 6)
+
+
+def test_bad_input_messages() -> None:
+    net = Ev2HandsNet(size="small")
+    with pytest.raises(ValueError, match="in_channels=5"):
+        net(make_points(1, 256, 4))
+    with pytest.raises(ValueError, match="at least 128"):
+        net(make_points(1, 100))
+    with pytest.raises(ValueError, match=r"\(B, N, 5\)"):
+        net(torch.zeros(256, 5))
+    with pytest.raises(ValueError, match="attention"):
+        Ev2HandsNet(attention="cross")
+    with pytest.raises(ValueError, match="size"):
+        Ev2HandsNet(size="huge")
+
+
+def test_inference_is_deterministic() -> None:
+    net = Ev2HandsNet(size="small").eval()
+    points = make_points(2, 512, seed=3)
+    with torch.no_grad():
+        a, b = net(points), net(points)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    # One sample alone gives the same result as inside a batch.
+    with torch.no_grad():
+        single = net(points[1:])
+    torch.testing.assert_close(single["joints"][0], a["joints"][1], atol=1e-5, rtol=1e-4)
+
+
+def test_attention_shapes_and_softmax_axis() -> None:
+    torch.manual_seed(0)
+    query, keys, values = torch.randn(3, 50, 16), torch.randn(3, 50, 4), torch.randn(3, 50, 16)
+    hand, attn = FeatureWiseAttention()(query, keys, values)
+    assert hand.shape == (3, 50, 4) and attn.shape == (3, 4, 16)
+    torch.testing.assert_close(attn.sum(dim=1), torch.ones(3, 16))  # softmax over the class axis
+    assert not torch.allclose(attn.sum(dim=2), torch.ones(3, 4))
+    scores = torch.einsum("bnc,bnd->bcd", keys, query) / 2.0  # √d_s with d_s = 4
+    torch.testing.assert_close(attn, torch.softmax(scores, dim=1))
+    torch.testing.assert_close(hand, torch.einsum("bnd,bcd->bnc", values, attn))
+    # Inside the network the regressors read the 4-d attention features (no_attention: the 256-d features).
+    net = Ev2HandsNet()
+    assert net.regressors[0].sa.in_channels == 4
+    assert Ev2HandsNet(attention="none").regressors[0].sa.in_channels == 256
+
+
+def _conv_bn(c_in: int, widths: list[int]) -> int:
+    total = 0
+    for c_out in widths:
+        total += c_in * c_out + c_out + 2 * c_out  # conv weight + bias, BN affine
+        c_in = c_out
+    return total
+
+
+def test_parameter_count_paper() -> None:
+    """Count of the official layer table (ev2hands_official.md §3) vs ours."""
+    official = (
+        _conv_bn(8, [32, 32, 64])
+        + _conv_bn(8, [64, 64, 128])
+        + _conv_bn(8, [64, 96, 128])
+        + _conv_bn(323, [128, 128, 256])
+        + _conv_bn(323, [128, 196, 256])
+        + _conv_bn(515, [256, 512, 1024])
+        + _conv_bn(1536, [256, 256])
+        + _conv_bn(576, [256, 128])
+        + _conv_bn(128, [128, 128, 256])
+        + (256 * 256 + 256 + 512 + 256 * 4 + 4)  # seg head
+        + 2 * 2 * (256 * 256 * 3 + 256 + 512)  # two query branches, k=3 convs + BN
+        + 2
+        * (  # two regressors
+            _conv_bn(7, [128, 128, 256])
+            + _conv_bn(7, [128, 196, 256])
+            + _conv_bn(515, [256, 512])
+            + 512 * 1024
+            + 1024
+            + 2048
+            + 1024 * 22
+            + 22
+        )
+    )
+    assert 4.45e6 < official < 4.55e6  # "about 4.5 M"
+    net = Ev2HandsNet()
+    ours = sum(p.numel() for p in net.parameters())
+    k1_query = 2 * 2 * 256 * 256 * 2  # our per-point (k=1) query MLPs have a third of the k=3 weights
+    presence = 2 * (1024 + 1)
+    assert ours == official - k1_query + presence
+    small = sum(p.numel() for p in Ev2HandsNet(size="small").parameters())
+    assert small < ours / 8
+
+
+def test_state_dict_excludes_hand_model() -> None:
+    net = Ev2HandsNet(size="small")
+    state = net.state_dict()
+    assert not any(k.startswith("hand_models") for k in state)
+    assert not any(778 in v.shape or 1538 in v.shape for v in state.values())
+    assert {"prior_global_orient", "prior_hand_pose", "prior_betas", "prior_transl"} <= set(state)
+    # The hand layers are there (and move with .to()), only as non-persistent buffers.
+    assert sum(b.numel() for b in net.hand_models.buffers()) > 778 * 3
+    other = Ev2HandsNet(size="small", hand_model_path="standin")
+    other.load_state_dict(state, strict=True)
+    lnes_state = LNESNet(size="small").state_dict()
+    assert not any(k.startswith("hand_models") for k in lnes_state)
+
+
+def _prior(num_pca: int = 6) -> dict[str, torch.Tensor]:
+    gen = torch.Generator().manual_seed(7)
+    return {
+        "global_orient": torch.tensor([[1.2, 0.3, -0.4], [0.9, -0.5, 2.4]]),
+        "hand_pose": torch.randn(2, num_pca, generator=gen) * 0.5,
+        "betas": torch.randn(2, 10, generator=gen) * 0.5,
+        "transl": torch.tensor([[-0.08, 0.02, 0.45], [0.07, -0.01, 0.5]]),
+    }
+
+
+@pytest.mark.parametrize("rotation", ["axis_angle", "rot6d"])
+@pytest.mark.parametrize("network", ["ev2hands", "lnes"])
+def test_output_prior(rotation: str, network: str) -> None:
+    torch.manual_seed(0)
+    if network == "ev2hands":
+        net = Ev2HandsNet(size="small", rotation=rotation)
+        inputs = make_points(3, 384)
+    else:
+        net = LNESNet(size="small", rotation=rotation)
+        inputs = torch.rand(3, 2, 64, 80)
+    prior = _prior()
+    net.set_output_prior(**prior)
+    expected = torch.stack(
+        [
+            load_hand_model(side)(**{k: v[i : i + 1] for k, v in prior.items()}).joints[0]
+            for i, side in enumerate(("left", "right"))
+        ]
+    )
+    for mode in ("train", "eval"):
+        net.train(mode == "train")
+        with torch.no_grad():
+            out = net(inputs)
+        err = (out["joints"] - expected).norm(dim=-1).max()
+        assert err < 3e-3, f"{mode}: {err * 1000:.2f} mm"
+        torch.testing.assert_close(out["transl"], prior["transl"].expand(3, 2, 3), atol=1e-3, rtol=0)
+    assert torch.equal(net.state_dict()["prior_transl"], prior["transl"])
+    with pytest.raises(ValueError, match="betas"):
+        net.set_output_prior(prior["global_orient"], prior["hand_pose"], torch.zeros(2, 9), prior["transl"])
+
+
+def test_rot6d_round_trip() -> None:
+    from ev2hands.hands.rotations import axis_angle_to_matrix
+
+    rot = axis_angle_to_matrix(torch.randn(20, 3))
+    torch.testing.assert_close(rot6d_to_matrix(matrix_to_rot6d(rot)), rot, atol=1e-5, rtol=1e-5)
+    m = rot6d_to_matrix(torch.randn(20, 6))
+    torch.testing.assert_close(m.transpose(-1, -2) @ m, torch.eye(3).expand(20, 3, 3), atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(torch.linalg.det(m), torch.ones(20))
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(size="small"),
+        dict(size="small", attention="none", in_channels=4),
+        dict(size="paper", sa1_npoint=64, sa2_npoint=16, reg_npoint=32),
+    ],
+    ids=["small", "small_none_raw", "paper_widths"],
+)
+def test_fused_path_equals_plain_and_reference(kwargs: dict) -> None:
+    torch.manual_seed(1)
+    net = Ev2HandsNet(**kwargs)
+    randomize_for_comparison(net)
+    net.eval()
+    points = make_points(2, 256, net.in_channels, seed=4)
+    with torch.no_grad():
+        fused = net(points)
+        plain = net.fuse_for_inference(False)(points)
+        net.fuse_for_inference(True)
+        ref = reference_forward(net, points)
+    assert fused.keys() == plain.keys() == ref.keys()
+    for key in fused:
+        scale = max(1.0, ref[key].abs().max().item())
+        torch.testing.assert_close(fused[key], ref[key], atol=1e-4 * scale, rtol=0, msg=key)
+        torch.testing.assert_close(plain[key], ref[key], atol=1e-4 * scale, rtol=0, msg=key)
+    assert fused["seg_logits"].abs().max() > 1e-2 and fused["hand_pose"].std() > 1e-2  # not trivially equal
