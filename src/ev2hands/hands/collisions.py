@@ -14,6 +14,9 @@ vertex of one lies on the other, or they are coplanar and overlap. With
 other (no separating plane at all); with `True` they are reported. Projections closer than
 `1e-10 × |axis| × (local coordinate scale)` count as touching, so the flag, not float rounding, decides
 pairs that touch exactly.
+
+Input: finite vertices with ``|coordinate| <= MAX_COORDINATE`` (1e6; 1000 km for metres), else ``ValueError``;
+within that range all three methods (grid, sweep, brute force) report the same pairs.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from ev2hands.hands import _geometry_kernels as kernels
 ArrayLike = torch.Tensor | np.ndarray
 
 __all__ = [
+    "MAX_COORDINATE",
     "find_collisions",
     "find_collisions_bruteforce",
     "fuse_hands",
@@ -37,6 +41,10 @@ __all__ = [
     "triangles_intersect",
 ]
 
+
+#: Largest |coordinate| accepted (any unit; 1000 km for metres). Beyond it the float tolerances of the exact
+#: test stop being meaningful, so methods that agree on real scenes could disagree; such input is refused.
+MAX_COORDINATE = 1e6
 
 _BROAD_PHASES = {"grid": kernels.collide_mesh_grid, "sweep": kernels.collide_mesh}
 
@@ -69,6 +77,14 @@ def _validate(vertices: ArrayLike, faces: ArrayLike) -> tuple[torch.Tensor, torc
         )
     if not bool(torch.isfinite(vertices_t).all()):
         raise ValueError("vertices must be finite (found NaN or Inf)")
+    if vertices_t.numel():
+        largest = float(vertices_t.detach().abs().max())
+        if largest > MAX_COORDINATE:
+            raise ValueError(
+                f"vertices must satisfy |coordinate| <= {MAX_COORDINATE:g} (1000 km in metres), "
+                f"got {largest:g}: far beyond any hand scene; the exact test's float tolerances (and so the "
+                "methods' agreement) only hold for coordinates of the scene's order"
+            )
     return vertices_t, faces_t.to(device=vertices_t.device, dtype=torch.int64)
 
 

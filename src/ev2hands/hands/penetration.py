@@ -197,10 +197,10 @@ class PenetrationLoss(nn.Module):
         touching_counts_as_collision: bool = False,
     ) -> None:
         super().__init__()
-        if not sigma > 0:
-            raise ValueError(f"sigma must be positive (metres), got {sigma!r}")
-        if not linear_max > 0:
-            raise ValueError(f"linear_max must be positive (metres), got {linear_max!r}")
+        if not (math.isfinite(sigma) and sigma > 0):
+            raise ValueError(f"sigma must be a finite positive length (metres), got {sigma!r}")
+        if not (math.isfinite(linear_max) and linear_max > 0):
+            raise ValueError(f"linear_max must be a finite positive length (metres), got {linear_max!r}")
         if exponent not in (2, 4, 8):
             raise ValueError(f"exponent must be 2, 4 or 8, got {exponent!r}")
         self.sigma = float(sigma)
