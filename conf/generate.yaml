@@ -6,6 +6,9 @@
 defaults:
   - size: tiny
   - motion: procedural
+  # event sensor model: davis346 (calibrated DVS noise + per-sequence randomisation) | ideal (plain ESIM);
+  # override single values with sensor.refractory_us=500, sensor.randomize={} (docs/event_simulator.md)
+  - sensor: davis346
   - _self_
 
 output_dir: data/synthetic/${size.name}
@@ -53,15 +56,6 @@ scene:
   photo_probability: 0.5
   distractors_max: 2
   distractor_probability: 0.6
-
-esim:
-  threshold_pos: 0.4
-  threshold_neg: 0.4
-  refractory_us: 0
-  threshold_sigma: 0.0
-  shot_noise_hz: 0.0
-  leak_hz: 0.0
-  log_eps: 1.0e-4
 
 sampling:
   max_px: 0.5

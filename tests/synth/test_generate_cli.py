@@ -83,7 +83,7 @@ def test_manifest_and_shard_layout_as_documented(dataset) -> None:
             assert f["events/t"].dtype == np.int64 and f["events/p"].dtype == np.int8
             assert f["events/label"].dtype == np.uint8
             assert set(np.unique(f["events/p"][:])) <= {-1, 1}
-            assert set(np.unique(f["events/label"][:])) <= {0, 1, 2}
+            assert set(np.unique(f["events/label"][:])) <= {0, 1, 2, 3}  # 3: sensor noise
             assert np.all(np.diff(f["events/t"][:]) >= 0)
             assert f["events/x"][:].max() < 346 and f["events/y"][:].max() < 260
             gt_t = f["gt/t"][:]

@@ -75,6 +75,10 @@ class SequenceSpec:
         motion_ss, sim_ss = np.random.SeedSequence(self.seed_key).spawn(2)
         return motion_ss, sim_ss
 
+    def sensor_seed_sequence(self) -> np.random.SeedSequence:
+        """Seed of the per-sequence sensor randomisation (a third child: motion and scene draws unchanged)."""
+        return np.random.SeedSequence(self.seed_key).spawn(3)[2]
+
     @property
     def motion_seed(self) -> int:
         return int(self.seed_sequences()[0].generate_state(1)[0])
@@ -122,6 +126,10 @@ def _actions(cfg: dict[str, Any]) -> list[str]:
 
 def plan_dataset(cfg: dict[str, Any]) -> list[ShardSpec]:
     """Deterministic list of shards (train, then val, then test) for the config."""
+    if cfg.get("sensor") is not None:
+        from ev2hands.synth.sensor.config import validate_sensor_config
+
+        validate_sensor_config(cfg["sensor"])
     size = cfg["size"]
     seed = int(cfg["seed"])
     actions = _actions(cfg)
@@ -300,6 +308,18 @@ def _subject_for(cfg: dict[str, Any], seq: SequenceSpec, rng_key: np.random.Seed
     return _Skin(np.array([tone, tone * 0.75, tone * 0.6]))
 
 
+def sequence_sensor_params(cfg: dict[str, Any], seq: SequenceSpec) -> dict[str, Any]:
+    """The simulator parameters of one sequence: ``cfg.sensor`` with its per-sequence randomisation
+    (:func:`ev2hands.synth.sensor.config.draw_sensor_params`); a config without ``sensor`` uses ``esim``."""
+    from ev2hands.synth.dataset.pipeline import EsimConfig
+    from ev2hands.synth.sensor.config import draw_sensor_params
+
+    sensor = cfg.get("sensor")
+    if sensor is None:
+        return EsimConfig.from_dict(cfg.get("esim")).simulator_kwargs()
+    return draw_sensor_params(sensor, seq.sensor_seed_sequence())
+
+
 def prepare_output_dir(
     out: Path, plan: list[ShardSpec], todo: list[ShardSpec], cfg: dict[str, Any]
 ) -> list[ShardSpec]:
@@ -387,11 +407,13 @@ def generate_shard(
             motion = build_motion(cfg, seq, models)
             motion_ss, sim_ss = seq.seed_sequences()
             subject = _subject_for(cfg, seq, motion_ss)
+            esim_params = sequence_sensor_params(cfg, seq)
             writer.begin_sequence(
                 action=seq.action_index,
                 subject=seq.subject_id,
                 duration_us=int(motion.duration_us),
                 seed=seq.motion_seed,
+                sensor=esim_params,
             )
             stats: dict[str, Any] = {}
             for chunk in iter_sequence(
@@ -399,7 +421,7 @@ def generate_shard(
                 subject,
                 scene_cfg,
                 camera,
-                cfg.get("esim"),
+                esim_params,
                 sim_ss,
                 sampling_cfg=cfg.get("sampling"),
                 models=models,

@@ -154,7 +154,7 @@ def write_manifest(
             key: rec[key]
             for key in ("file", "split", "num_events", "num_gt", "duration_us", "num_sequences", "sha256")
         }
-        for key in ("num_events_by_label", "actions", "subjects", "wall_s"):
+        for key in ("num_events_by_label", "actions", "subjects", "wall_s", "sensor"):
             if key in rec:
                 entry[key] = rec[key]
         shard_entries.append(entry)

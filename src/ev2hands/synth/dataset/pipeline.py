@@ -64,10 +64,23 @@ class EsimConfig:
     shot_noise_hz: float = 0.0
     leak_hz: float = 0.0
     log_eps: float = 1e-4
+    cutoff_hz: float = 0.0
+    cutoff_min_fraction: float = 0.05
+    flicker_hz: float = 0.0
+    flicker_depth: float = 0.0
+    flicker_phase: float = 0.0
+    hot_pixel_fraction: float = 0.0
+    hot_pixel_rate_hz: float = 0.0
+    refractory_noise: bool = False
+    noise_label: int | None = None
 
     @classmethod
     def from_dict(cls, values: Any) -> EsimConfig:
         return _from_mapping(cls, values, "esim")
+
+    def simulator_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :class:`~ev2hands.synth.sensor.esim.EventSimulator` (all but the seed)."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
 
 
 @dataclass(frozen=True)
@@ -237,17 +250,7 @@ def iter_sequence(
         raise ValueError(f"motion {motion!r}: duration must be > 0 µs")
 
     scene, esim_seed = build_scene(motion, subject, scene_cfg, camera, seed, models)
-    sim = EventSimulator(
-        camera.height,
-        camera.width,
-        threshold_pos=esim_cfg.threshold_pos,
-        threshold_neg=esim_cfg.threshold_neg,
-        refractory_us=esim_cfg.refractory_us,
-        threshold_sigma=esim_cfg.threshold_sigma,
-        shot_noise_hz=esim_cfg.shot_noise_hz,
-        leak_hz=esim_cfg.leak_hz,
-        seed=esim_seed,
-    )
+    sim = EventSimulator(camera.height, camera.width, seed=esim_seed, **esim_cfg.simulator_kwargs())
     stats = stats if stats is not None else {}
     stats.update(
         num_subframes=0,

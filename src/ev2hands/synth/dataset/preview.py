@@ -51,7 +51,7 @@ def _load_shard(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         raise ValueError(f"shard {path} does not exist")
     with h5py.File(path, "r") as f:
         cfg = OmegaConf.to_container(OmegaConf.create(str(f.attrs["config"])), resolve=True)
-        seqs = {k: f[f"sequences/{k}"][:] for k in f["sequences"]}
+        seqs = {k: v[:] for k, v in f["sequences"].items() if isinstance(v, h5py.Dataset)}
     assert isinstance(cfg, dict)
     return cfg, seqs  # type: ignore[return-value]
 

@@ -35,6 +35,7 @@ GT_FIELDS = {
     "transl": (np.float32, lambda p: (2, 3)),
 }
 _EVENT_CHUNK = 1 << 16
+_NUM_LABELS = 4  # 0 background/forearm, 1 left, 2 right, 3 noise ("no class")
 
 
 class ShardWriter:
@@ -122,7 +123,8 @@ class ShardWriter:
         self._seq_start = 0
         self._last_event_t = -1
         self._last_gt_t = -1
-        self._label_counts = np.zeros(3, dtype=np.int64)
+        self._label_counts = np.zeros(_NUM_LABELS, dtype=np.int64)
+        self._sensor: list[dict[str, Any]] = []
 
     # -- appending ---------------------------------------------------------------------------------------
     @staticmethod
@@ -134,8 +136,14 @@ class ShardWriter:
         ds.resize(start + n, axis=0)
         ds[start : start + n] = values
 
-    def begin_sequence(self, *, action: int, subject: int, duration_us: int, seed: int) -> int:
-        """Open a sequence; returns its start time (µs) on the shard's time axis."""
+    def begin_sequence(
+        self, *, action: int, subject: int, duration_us: int, seed: int, sensor: dict[str, Any] | None = None
+    ) -> int:
+        """Open a sequence; returns its start time (µs) on the shard's time axis.
+
+        ``sensor``: the sequence's simulator parameters (name → number/bool/None), written to
+        ``sequences/sensor/<name>`` (float64 per sequence; None → NaN, bools → 0/1) and to the record.
+        """
         if self._seq_open:
             raise RuntimeError("begin_sequence called twice without end_sequence")
         self._seq_open = True
@@ -145,6 +153,7 @@ class ShardWriter:
         self._seq_meta["t_start_us"].append(self._seq_start)
         self._seq_meta["duration_us"].append(int(duration_us))
         self._seq_meta["seed"].append(int(seed))
+        self._sensor.append(dict(sensor or {}))
         return self._seq_start
 
     def add_events(self, events: np.ndarray) -> None:
@@ -164,7 +173,7 @@ class ShardWriter:
         self._append(f["events/p"], events["p"].astype(np.int8))
         label = events["label"].astype(np.uint8)
         self._append(f["events/label"], label)
-        self._label_counts += np.bincount(label, minlength=3)[:3]
+        self._label_counts += np.bincount(label, minlength=_NUM_LABELS)[:_NUM_LABELS]
 
     def add_gt(self, t_us: np.ndarray, fields: dict[str, np.ndarray]) -> None:
         """Append sequence-local GT samples ``t_us (T,)`` with arrays named as in :data:`GT_FIELDS`."""
@@ -217,6 +226,10 @@ class ShardWriter:
             "sequences/duration_us", data=np.asarray(self._seq_meta["duration_us"], dtype=np.int64)
         )
         f.create_dataset("sequences/seed", data=np.asarray(self._seq_meta["seed"], dtype=np.uint64))
+        for key in sorted({k for params in self._sensor for k in params}):
+            values = [params.get(key) for params in self._sensor]
+            column = np.asarray([np.nan if v is None else float(v) for v in values], dtype=np.float64)
+            f.create_dataset(f"sequences/sensor/{key}", data=column)
         num_events = int(f["events/t"].shape[0])
         num_gt = int(f["gt/t"].shape[0])
         split = str(f.attrs["split"])
@@ -231,6 +244,7 @@ class ShardWriter:
             "duration_us": int(sum(self._seq_meta["duration_us"])),
             "num_sequences": len(self._seq_meta["action"]),
             "num_events_by_label": [int(c) for c in self._label_counts],
+            "sensor": self._sensor,
             "sha256": file_sha256(self.tmp_path),
         }
         if record_extra:

@@ -10,7 +10,8 @@ Python. Order inside :class:`~ev2hands.synth.sensor.esim.EventSimulator.step_man
 2. **Photoreceptor low-pass** (``cutoff_hz`` > 0): a first-order filter on log intensity whose 3 dB
    bandwidth scales with the pixel's linear intensity, ``f(I) = cutoff_hz · clip(I, min_fraction, 1)``
    (v2e-style: dim pixels respond slower; ``I = 1`` is a white surface under the scene's full light),
-   ``state += (1 − exp(−2π f Δt))·(L − state)`` per frame (:func:`lowpass_frames`).
+   ``state += (1 − exp(−2π f Δt))·(L − state)`` per frame; settled pixels (within 1e-3 log units) take
+   the input (:func:`lowpass_frames`).
 3. ESIM signal events with threshold mismatch and asymmetric thresholds (``esim.py``).
 4. **Noise**: shot noise (ON/OFF 50/50) and leak (ON) as Poisson processes per pixel, **hot pixels** (a
    fixed set of ``round(hot_pixel_fraction · H · W)`` pixels with log-uniform rates in
@@ -38,6 +39,8 @@ FLICKER_STEPS_PER_PERIOD = 16
 """Frame pairs are subdivided to at most 1/16 of the flicker period (µs rounding aside)."""
 
 _NO_EVENT = np.iinfo(np.int64).min
+LOWPASS_SNAP = 1e-3
+"""A pixel whose filter state is within this many log units of its input takes the input (settled)."""
 
 
 def flicker_log_gain(t_us: np.ndarray, flicker_hz: float, depth: float, phase: float) -> np.ndarray:
@@ -94,23 +97,23 @@ def flicker_upsample(
 
 
 @njit(cache=True)
-def _lowpass_kernel(frames, times, state, t_prev, cutoff_hz, min_fraction, log_eps, out):  # type: ignore[no-untyped-def]
+def _lowpass_kernel(frames, times, state, t_prev, cutoff_hz, min_fraction, log_eps, snap, out):  # type: ignore[no-untyped-def]
     k_count, npix = frames.shape
-    two_pi = 2.0 * np.pi
     t0 = t_prev
     for k in range(k_count):
-        dt_s = (times[k] - t0) * 1e-6
+        rate = 2.0 * np.pi * cutoff_hz * (times[k] - t0) * 1e-6  # 2π f_c Δt
         t0 = times[k]
         for i in range(npix):
             level = frames[k, i]
-            inten = np.exp(level) - log_eps
-            if inten > 1.0:
-                inten = 1.0
-            elif inten < min_fraction:
-                inten = min_fraction
-            a = 1.0 - np.exp(-two_pi * cutoff_hz * inten * dt_s)
-            state[i] += a * (level - state[i])
-            out[k, i] = state[i]
+            s = state[i]
+            diff = level - s
+            if -snap < diff < snap:  # settled pixel (most of the image): follow the input exactly
+                s = level
+            else:
+                inten = min(max(np.exp(level) - log_eps, min_fraction), 1.0)
+                s += (1.0 - np.exp(-rate * inten)) * diff
+            state[i] = s
+            out[k, i] = s
 
 
 def lowpass_frames(
@@ -125,17 +128,20 @@ def lowpass_frames(
     """Intensity-dependent first-order low-pass of log frames ``(K, N)``; updates ``state (N,)`` in place.
 
     The bandwidth of a pixel at a frame is ``cutoff_hz · clip(exp(L) − log_eps, min_fraction, 1)`` Hz (its
-    own current input intensity). Returns the filtered frames ``(K, N)`` float64.
+    own current input intensity). A pixel within :data:`LOWPASS_SNAP` (1e-3 log units, 1/200 of a
+    threshold) of its input is settled and takes the input exactly (this skips the static background).
+    Returns the filtered frames ``(K, N)`` float64.
     """
     out = np.empty(frames.shape, dtype=np.float64)
     _lowpass_kernel(
-        np.ascontiguousarray(frames, dtype=np.float64),
+        np.ascontiguousarray(frames),
         np.asarray(times, dtype=np.int64),
         state,
         np.int64(t_prev),
         float(cutoff_hz),
         float(min_fraction),
         float(log_eps),
+        LOWPASS_SNAP,
         out,
     )
     return out
