@@ -14,8 +14,8 @@ defaults:
   - attention: feature_wise
   - seg: supervised
   - ial: enabled
-  - finetune: none
   - loss: synthetic
+  - finetune: none      # after data and loss: finetune=real overrides both
   - trainer: cpu
   - callbacks: default
   - logger: csv

@@ -1,12 +1,22 @@
-# Loss set on synthetic data (paper Sec. 3.4): weights are the paper's; a weight of 0 skips the term.
-# Joint terms are in millimetres (as the official code), MANO terms in their own units.
+# Loss set on synthetic data (paper Sec. 3.4, ev2hands.losses.LossSet, docs/losses_metrics.md). The paper's
+# weights; a weight of 0 skips the term entirely. Joint terms are on millimetres (as the official code).
 mode: synthetic
 weights:
-  joints: 0.01
-  mano: 10.0
-  seg: ${seg.weight}
-  interhand: 100.0
-  isec: ${ial.weight}
-  reg: 1.0
-  presence: 1.0
+  joints: 0.01            # λjoints, absolute 3D joints (L1, mm)
+  joints_rel: 0.01        # λjoints, root-relative 3D joints (L1, mm)
+  joints_2d: 0.0
+  mano_orient: 10.0       # λMANO: ℓ2 on R
+  mano_pose: 10.0         # ℓ2 on θ (PCA)
+  mano_shape: 10.0        # ℓ2 on β
+  mano_transl: 10.0       # ℓ1 on t (metres)
+  seg: ${seg.weight}      # λseg (seg=supervised: 1, seg=none: 0)
+  interhand_shape: 100.0  # λinterhand (both hands present)
+  interhand_joints: 100.0
+  interhand_transl: 100.0
+  intersection: ${ial.weight}  # λisec (ial=enabled: 100, ial=disabled: 0)
+  regularizer: 1.0        # L_reg (λθ = 0.025, λβ = 25 inside)
+  presence: 1.0           # per-hand presence BCE (beyond the paper)
 seg_class_weights: [1.0, 30.0, 30.0, 10.0]
+penetration_sigma: 0.005  # metres
+reg_pose: 0.025
+reg_shape: 25.0

@@ -1,13 +1,23 @@
-"""``python -m ev2hands.demo``: the main job on the embedded default model.
+"""``python -m ev2hands.demo`` (``make demo``): the main job on a fresh CPU machine.
 
-Renders the two embedded stand-in hands (not MANO) in a few poses, exports their meshes, simulates a short
-two-hand clip through the synthetic event engine and draws RGB | events | labels, then prints where all of
-it went. Later milestones extend this to training and tracking.
+1. Draws the embedded stand-in hands (not MANO) in a few poses, exports their meshes, and simulates a short
+   two-hand clip (RGB | events | labels).
+2. Generates the ``quick`` synthetic dataset if it is missing (two shard processes in parallel).
+3. Trains ``+experiment=quickstart`` (the full model at CPU size), tests it on the best validation
+   checkpoint and writes ``<out>/quickstart/`` with ``model.ckpt``, ``metrics.json``,
+   ``test_predictions.npz`` and ``pck_curves.png``.
+4. Prints the test R-AUC / RR-AUC / MPJPE beside the mean-pose baseline's (the training split's mean
+   root-relative pose at its mean position), so you can see that it learned.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -15,7 +25,15 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DEMO_POSES", "main", "render_hand_poses", "run_demo", "simulate_clip"]
+__all__ = [
+    "DEMO_POSES",
+    "ensure_dataset",
+    "main",
+    "render_hand_poses",
+    "run_demo",
+    "simulate_clip",
+    "train_quickstart",
+]
 
 #: Named finger poses as PCA coefficients of the stand-in model (component 0 curls all fingers, 1 spreads
 #: them, 2 opposes the thumb, 3-6 curl index/middle/ring/pinky; see docs/hand_model.md).
@@ -145,7 +163,7 @@ def simulate_clip(
 
 
 def run_demo(out_dir: Path, action: str = "clap", duration_s: float = 0.6, seed: int = 0) -> DemoOutputs:
-    """Run every demo step into ``out_dir`` and return what was written."""
+    """Step 1: the hand-pose grid, meshes and the simulated clip into ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     poses_png, meshes = render_hand_poses(out_dir)
     clip_png, events = simulate_clip(out_dir, action=action, duration_s=duration_s, seed=seed)
@@ -160,14 +178,88 @@ def run_demo(out_dir: Path, action: str = "clap", duration_s: float = 0.6, seed:
     )
 
 
+def _run(command: list[str], what: str) -> None:
+    print(f"\n$ {' '.join(command)}", flush=True)
+    result = subprocess.run(command, check=False)
+    if result.returncode != 0:
+        raise SystemExit(f"demo: {what} failed (exit {result.returncode}); the command is printed above")
+
+
+def ensure_dataset(root: Path, size: str = "quick", jobs: int = 2) -> Path:
+    """Generate the ``size`` synthetic dataset into ``root`` unless its manifest exists."""
+    if (root / "manifest.json").is_file():
+        print(f"dataset: {root} (already generated)")
+        return root
+    generate = [sys.executable, "-m", "ev2hands.generate", f"size={size}", f"output_dir={root}"]
+    if jobs > 1 and size == "quick":  # the quick plan has 6 shards: run them in parallel, then merge
+        shards = ["-m", *generate[3:], "shard=range(0,6)", "hydra/launcher=joblib",
+                  f"hydra.launcher.n_jobs={jobs}", f"hydra.sweep.dir={root}/.generate_multirun"]  # fmt: skip
+        _run([*generate[:3], *shards], "generating the dataset shards")
+    _run([*generate, "stage=all"], "generating the dataset")
+    return root
+
+
+def train_quickstart(run_dir: Path, data_root: Path, overrides: Sequence[str] = ()) -> dict[str, float]:
+    """Train, validate and test ``+experiment=quickstart`` into ``run_dir``; returns its ``metrics.json``."""
+    command = [sys.executable, "-m", "ev2hands", "+experiment=quickstart", f"hydra.run.dir={run_dir}",
+               f"data.root={data_root}", *overrides]  # fmt: skip
+    _run(command, "training")
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    checkpoints = run_dir / "checkpoints"
+    best = checkpoints / "best.ckpt"
+    shutil.copyfile(best if best.is_file() else checkpoints / "last.ckpt", run_dir / "model.ckpt")
+    return metrics
+
+
+def format_comparison(metrics: dict[str, float]) -> str:
+    """Model vs mean-pose baseline, one metric a line."""
+    rows = [("R-AUC (0-100 mm)", "r_auc", True), ("RR-AUC (0-100 mm)", "rr_auc", True),
+            ("R-AUC (0-50 mm)", "r_auc_50", True), ("MPJPE (mm)", "mpjpe_mm", False),
+            ("MRRPE (mm)", "mrrpe_mm", False)]  # fmt: skip
+    lines = [f"  {'test metric':<20} {'model':>10} {'mean-pose baseline':>20}"]
+    for label, key, _ in rows:
+        model, base = metrics.get(f"test/{key}"), metrics.get(f"baseline/{key}")
+        fmt = (lambda v: "n/a" if v is None else f"{v:.3f}") if "auc" in key else (
+            lambda v: "n/a" if v is None else f"{v:.1f}")  # fmt: skip
+        lines.append(f"  {label:<20} {fmt(model):>10} {fmt(base):>20}")
+    for extra, label in (("coll_pct", "Coll% (pred)"), ("seg_miou", "seg mIoU")):
+        if f"test/{extra}" in metrics and metrics[f"test/{extra}"] is not None:
+            lines.append(f"  {label:<20} {metrics[f'test/{extra}']:>10.3f}")
+    return "\n".join(lines)
+
+
+def learned(metrics: dict[str, float], margin: float = 0.02) -> bool:
+    """Whether the model beats the mean-pose baseline on both R-AUC and RR-AUC by ``margin``."""
+    return all(
+        (metrics.get(f"test/{k}") or 0.0) > (metrics.get(f"baseline/{k}") or 0.0) + margin
+        for k in ("r_auc", "rr_auc")
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Command-line entry of the demo."""
+    from ev2hands.synth.motion.actions import ACTIONS
+
     parser = argparse.ArgumentParser(prog="python -m ev2hands.demo", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("demo_output"), help="output folder")
-    parser.add_argument("--action", default="clap", help="action of the simulated clip")
-    parser.add_argument("--duration", type=float, default=0.6, help="clip length in seconds")
+    parser.add_argument(
+        "--data", type=Path, default=Path("data/synthetic/quick"), help="quick dataset folder"
+    )
+    parser.add_argument(
+        "--action", default="clap", help=f"action of the simulated clip: {', '.join(ACTIONS)}"
+    )
+    parser.add_argument("--duration", type=float, default=0.6, help="clip length in seconds (> 0)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--jobs", type=int, default=2, help="parallel shard processes for the dataset")
+    parser.add_argument("--skip-train", action="store_true", help="only step 1 (pictures and clip)")
+    parser.add_argument("overrides", nargs="*", help="extra training overrides, e.g. trainer.max_steps=300")
     args = parser.parse_args(argv)
+    if args.action not in ACTIONS:
+        parser.error(f"--action {args.action!r}: unknown action; choose one of {', '.join(ACTIONS)}")
+    if not args.duration > 0:
+        parser.error(f"--duration {args.duration}: must be a positive number of seconds")
+    if args.jobs < 1:
+        parser.error(f"--jobs {args.jobs}: must be at least 1")
     start = time.perf_counter()
     outputs = run_demo(args.out, action=args.action, duration_s=args.duration, seed=args.seed)
     print("ev2hands demo (embedded stand-in hand model — not MANO)")
@@ -181,6 +273,23 @@ def main(argv: Sequence[str] | None = None) -> None:
         f"  simulated       : {outputs.num_events:,} events in {args.duration:.2f} s of '{args.action}' "
         f"({outputs.num_left:,} left-hand, {outputs.num_right:,} right-hand)"
     )
+    if args.skip_train:
+        print(f"  done in {time.perf_counter() - start:.1f} s")
+        return
+    os.environ.setdefault("WANDB_MODE", "offline")
+    data_root = ensure_dataset(args.data, jobs=args.jobs)
+    run_dir = args.out / "quickstart"
+    metrics = train_quickstart(run_dir, data_root, args.overrides)
+    print("\nquickstart (small Ev2Hands network, EC + attention + L_seg + IAL) on the quick test split:")
+    print(format_comparison(metrics))
+    verdict = (
+        "learned: beats the mean-pose baseline" if learned(metrics) else "did NOT beat the mean-pose baseline"
+    )
+    print(f"  -> {verdict}")
+    print(f"  model           : {(run_dir / 'model.ckpt').resolve()}")
+    print(f"  metrics         : {(run_dir / 'metrics.json').resolve()}")
+    print(f"  predictions     : {(run_dir / 'test_predictions.npz').resolve()}")
+    print(f"  PCK curves      : {(run_dir / 'pck_curves.png').resolve()}")
     print(f"  done in {time.perf_counter() - start:.1f} s")
 
 

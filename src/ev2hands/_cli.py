@@ -1,0 +1,103 @@
+"""Command-line error reporting shared by the entry points: one short message, no traceback.
+
+A user error (missing data, a bad value, a foreign checkpoint, ...) prints ``<prog>: error: <message>`` on
+stderr and exits with status 2 (1 for a run that failed while training). ``HYDRA_FULL_ERROR=1`` re-raises
+the exception with its full traceback, as Hydra itself does.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+__all__ = ["ConfigValueError", "check_types", "report_user_errors", "user_error_types"]
+
+T = TypeVar("T")
+
+
+class ConfigValueError(ValueError):
+    """A config value of the wrong type or out of range; the message names the key and the fix."""
+
+
+def user_error_types() -> tuple[type[BaseException], ...]:
+    """Exception classes that mean "the user asked for something that cannot be done"."""
+    types: list[type[BaseException]] = [ValueError, FileNotFoundError, NotADirectoryError, IsADirectoryError,
+                                         PermissionError, KeyError]  # fmt: skip
+    try:
+        from omegaconf.errors import OmegaConfBaseException
+
+        types.append(OmegaConfBaseException)
+    except ImportError:  # pragma: no cover
+        pass
+    try:
+        from hydra.errors import HydraException
+
+        types.append(HydraException)
+    except ImportError:  # pragma: no cover
+        pass
+    try:
+        from ev2hands.training.module import NonFiniteLossError
+
+        types.append(NonFiniteLossError)
+    except ImportError:  # pragma: no cover
+        pass
+    return tuple(types)
+
+
+def _message(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    if isinstance(exc, KeyError) and len(exc.args) == 1:
+        text = f"missing key {exc.args[0]!r}"
+    cause = exc.__cause__
+    try:
+        from hydra.errors import InstantiationException
+
+        if isinstance(exc, InstantiationException) and cause is not None and str(cause):
+            text = f"{text.splitlines()[0]}"
+    except ImportError:  # pragma: no cover
+        pass
+    return text
+
+
+def report_user_errors(prog: str, func: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """Call ``func``; a user error becomes ``prog: error: message`` on stderr and ``SystemExit``."""
+    try:
+        return func(*args, **kwargs)
+    except user_error_types() as exc:
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        from ev2hands.training.module import NonFiniteLossError
+
+        code = 1 if isinstance(exc, NonFiniteLossError) else 2
+        print(f"{prog}: error: {_message(exc)}", file=sys.stderr, flush=True)
+        print(f"{prog}: (set HYDRA_FULL_ERROR=1 for the traceback)", file=sys.stderr, flush=True)
+        raise SystemExit(code) from None
+
+
+def check_types(values: dict[str, Any], spec: dict[str, tuple[type, ...]], where: str = "") -> None:
+    """Raise :class:`ConfigValueError` for the first ``key`` whose value has none of ``spec[key]``'s types.
+
+    ``bool`` never counts as ``int``; ``type(None)`` in a spec allows ``null``.
+    """
+    for key, types in spec.items():
+        if key not in values:
+            continue
+        value = values[key]
+        ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in types)
+        if not ok:
+            names = " or ".join("null" if t is type(None) else t.__name__ for t in types)
+            raise ConfigValueError(
+                f"{where}{key}={value!r}: expected {names} (for example {key}={_example(types)})"
+            )
+
+
+def _example(types: tuple[type, ...]) -> str:
+    if int in types:
+        return "0"
+    if float in types:
+        return "1.0"
+    if bool in types:
+        return "true"
+    return "null"

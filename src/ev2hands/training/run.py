@@ -1,0 +1,322 @@
+"""``train(cfg)`` and ``evaluate(cfg)``: the runs behind ``python -m ev2hands`` and ``ev2hands.evaluate``.
+
+Pattern of lightning-hydra-template: seed first, instantiate data / model / callbacks / loggers / trainer
+from the composed config, fit, test on the best validation checkpoint, write the run files, return the
+metrics. Run-directory files (all written atomically):
+
+* ``.hydra/config.yaml`` (Hydra), ``run_info.json`` (name, switches, data, prior, paths),
+* ``csv/metrics.csv`` (``logger=csv``), ``checkpoints/best.ckpt`` and ``checkpoints/last.ckpt``,
+* ``metrics.json``: the final test metrics (``test/r_auc``, ``test/rr_auc``, ``test/r_auc_50``,
+  ``test/mpjpe_mm``, ``test/coll_pct``, ``test/seg_miou``, ...) and the mean-pose baseline's
+  (``baseline/r_auc``, ...) on the same windows,
+* ``test_predictions.npz``: ``pred_joints``, ``gt_joints`` ``(N,2,21,3)`` metres, ``present`` ``(N,2)``,
+  ``pred_present``, ``presence_prob``, ``t_end_us``, ``action``,
+* ``pck_curves.png``: R-PCK / RR-PCK curves of the model and of the baseline.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from .prior import TrainingPrior, compute_prior
+
+__all__ = ["evaluate", "resolve_output_dir", "train", "write_run_files"]
+
+log = logging.getLogger("ev2hands")
+
+SWITCHES = ("representation", "attention", "seg", "ial", "finetune")
+
+
+def resolve_output_dir(cfg: DictConfig) -> Path:
+    """The run directory: Hydra's output dir when running under Hydra, else ``cfg.paths.output_dir``."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        if HydraConfig.initialized():
+            return Path(HydraConfig.get().runtime.output_dir)
+    except (ImportError, ValueError):
+        pass
+    return Path(str(OmegaConf.select(cfg, "paths.output_dir", default="outputs")))
+
+
+def _container(node: Any) -> Any:
+    return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+
+
+def _camera_of(datamodule: Any) -> dict[str, Any] | None:
+    """The synthetic dataset's camera (manifest), or ``None`` for data without one fixed camera."""
+    root = getattr(datamodule, "root", None)
+    manifest = Path(root) / "manifest.json" if root is not None else None
+    if manifest is None or not manifest.is_file():
+        return None
+    camera = json.loads(manifest.read_text()).get("camera")
+    if not isinstance(camera, Mapping):
+        return None
+    return {"width": int(camera["width"]), "height": int(camera["height"]), "K": camera["K"]}
+
+
+def _instantiate_dict(node: Any, what: str) -> list[Any]:
+    """Instantiate every ``_target_`` entry of a ``{name: config}`` mapping (callbacks, loggers)."""
+    from hydra.utils import instantiate
+
+    objects = []
+    if not node:
+        return objects
+    for name, conf in node.items():
+        if isinstance(conf, DictConfig) and "_target_" in conf:
+            objects.append(instantiate(conf))
+        elif conf is not None:
+            raise ValueError(f"{what}.{name}: expected a config with _target_, got {conf!r}")
+    return objects
+
+
+def build_module(cfg: DictConfig, camera: Mapping[str, Any] | None) -> Any:
+    """The :class:`Ev2HandsModule` of a composed training config."""
+    from .module import Ev2HandsModule
+
+    model = cfg.model
+    run_info = {"name": str(cfg.name), **{k: str(cfg[k].name) for k in SWITCHES if k in cfg}}
+    net = dict(_container(model.net))
+    if net.get("name") == "lnes":
+        net.pop("attention", None)  # the LNES CNN has no segmentation and so no attention
+    return Ev2HandsModule(
+        net=net,
+        loss=_container(cfg.loss),
+        optimizer=_container(model.optimizer),
+        scheduler=_container(model.get("scheduler")),
+        representation=_container(cfg.representation),
+        camera=camera,
+        presence_threshold=float(model.get("presence_threshold", 0.5)),
+        run=run_info,
+    )
+
+
+def _init_from(module: Any, path: str, strict: bool) -> dict[str, list[str]]:
+    from .checkpoint import load_weights, network_state_dict, read_checkpoint
+
+    checkpoint = read_checkpoint(path)
+    source = checkpoint["hyper_parameters"].get("net")
+    report = load_weights(module.net, network_state_dict(checkpoint), path, strict=strict,
+                          source_config=source, target_config=module.hparams["net"])  # fmt: skip
+    skipped = report["missing"] + report["unexpected"] + report["shape"]
+    log.info("init_from %s: weights loaded%s", path, f", {len(skipped)} tensors skipped" if skipped else "")
+    return report
+
+
+def _best_checkpoint(trainer: Any) -> str | None:
+    callback = getattr(trainer, "checkpoint_callback", None)
+    best = getattr(callback, "best_model_path", "") if callback is not None else ""
+    return best if best and Path(best).is_file() else None
+
+
+def _ensure_last_checkpoint(trainer: Any, output_dir: Path) -> Path:
+    directory = Path(
+        getattr(getattr(trainer, "checkpoint_callback", None), "dirpath", None) or output_dir / "checkpoints"
+    )
+    path = directory / "last.ckpt"
+    if not path.is_file():
+        directory.mkdir(parents=True, exist_ok=True)
+        trainer.save_checkpoint(str(path))
+    return path
+
+
+def _finish_wandb() -> None:
+    try:
+        import wandb
+
+        if wandb.run is not None:
+            wandb.finish()
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def train(cfg: DictConfig) -> dict[str, float]:
+    """Fit (unless ``train=false``), test on the best validation checkpoint, write the run files.
+
+    Returns the final metrics (``test/*``, ``baseline/*`` and the trainer's last ``val/*``) as floats.
+    """
+    import lightning as L
+    from hydra.utils import instantiate
+
+    from .checkpoint import read_checkpoint
+    from .module import NonFiniteLossError
+
+    output_dir = resolve_output_dir(cfg)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    if cfg.get("seed") is not None:
+        L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    try:
+        datamodule = instantiate(cfg.data)
+        datamodule.prepare_data()
+        camera = _camera_of(datamodule)
+        module = build_module(cfg, camera)
+        if cfg.get("ckpt_path"):
+            read_checkpoint(cfg.ckpt_path)  # clear errors before Lightning touches it
+        if cfg.get("init_from"):
+            _init_from(module, str(cfg.init_from), bool(cfg.get("strict_init", True)))
+        prior = None
+        needs_prior = bool(cfg.get("output_prior", True)) or bool(cfg.get("test", True))
+        if needs_prior and datamodule_has_mano(datamodule):
+            prior = compute_prior(datamodule, max_samples=int(cfg.get("prior_samples", 2048)))
+            if cfg.get("output_prior", True) and not cfg.get("init_from") and not cfg.get("ckpt_path"):
+                module.net.set_output_prior(**prior.network_prior())
+        callbacks = _instantiate_dict(cfg.get("callbacks"), "callbacks")
+        loggers = _instantiate_dict(cfg.get("logger"), "logger")
+        trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
+        _write_json(output_dir / "run_info.json", _run_info(cfg, output_dir, prior, module))
+        if cfg.get("train", True):
+            trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
+            if module.nonfinite is not None:
+                bad = module.nonfinite
+                raise NonFiniteLossError(
+                    f"training loss became non-finite ({bad['value']}) at step {bad['step']}"
+                    f"{' in terms ' + ', '.join(bad['terms']) if bad['terms'] else ''}; the run stopped. "
+                    f"Last good weights: {bad.get('checkpoint', 'not saved (no checkpoint callback)')}. "
+                    "Lower model.optimizer.lr, check the data (python -m ev2hands.data) or the loss weights."
+                )
+            _ensure_last_checkpoint(trainer, output_dir)
+        metrics: dict[str, float] = {}
+        if cfg.get("test", True):
+            best = _best_checkpoint(trainer) if cfg.get("train", True) else None
+            trainer.test(module, datamodule=datamodule, ckpt_path=best, weights_only=True)
+            metrics = write_run_files(output_dir, module, prior)
+            metrics["best_checkpoint"] = best or ""  # type: ignore[assignment]
+        for key, value in trainer.callback_metrics.items():
+            if key.startswith("val/"):
+                metrics.setdefault(key, float(value))
+        return metrics
+    finally:
+        _finish_wandb()
+
+
+def datamodule_has_mano(datamodule: Any) -> bool:
+    """Whether the data carries MANO parameters (synthetic) rather than joints only (real)."""
+    from ev2hands.data import SyntheticEventsDataModule
+
+    return isinstance(datamodule, SyntheticEventsDataModule)
+
+
+def _run_info(cfg: DictConfig, output_dir: Path, prior: TrainingPrior | None, module: Any) -> dict[str, Any]:
+    net = module.net
+    return {
+        "name": str(cfg.name),
+        "switches": {k: str(cfg[k].name) for k in SWITCHES if k in cfg},
+        "model_size": str(module.hparams["net"].get("size", "")),
+        "num_parameters": int(sum(p.numel() for p in net.parameters())),
+        "data": {"target": str(cfg.data.get("_target_", "")), "root": str(cfg.data.get("root", ""))},
+        "seed": cfg.get("seed"),
+        "init_from": cfg.get("init_from"),
+        "ckpt_path": cfg.get("ckpt_path"),
+        "output_dir": str(output_dir),
+        "prior_samples": prior.num_samples if prior is not None else 0,
+    }
+
+
+def write_run_files(output_dir: Path, module: Any, prior: TrainingPrior | None) -> dict[str, float]:
+    """``metrics.json``, ``test_predictions.npz`` and ``pck_curves.png`` from the module's last test."""
+    from ev2hands.metrics import pose_metrics
+
+    result = module.last_test or {"metrics": {}, "predictions": module.recorders["test"].arrays()}
+    predictions = result["predictions"]
+    metrics = {f"test/{k}": float(v) for k, v in result["metrics"].items() if v is not None}
+    baseline_joints = None
+    if prior is not None and len(predictions["gt_joints"]):
+        baseline_joints = np.broadcast_to(prior.mean_joints, predictions["gt_joints"].shape)
+        for key, value in pose_metrics(
+            baseline_joints, predictions["gt_joints"], predictions["present"]
+        ).items():
+            metrics[f"baseline/{key}"] = float(value)
+    metrics["test/num_windows"] = float(len(predictions["gt_joints"]))
+    _write_json(output_dir / "metrics.json", {k: _json_float(v) for k, v in sorted(metrics.items())})
+    _write_npz(output_dir / "test_predictions.npz", predictions)
+    if len(predictions["gt_joints"]):
+        from .plots import plot_pck_curves
+
+        plot_pck_curves(output_dir / "pck_curves.png", predictions, baseline_joints)
+    return metrics
+
+
+def _json_float(value: float) -> float | None:
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
+    os.replace(tmp, path)
+
+
+def _write_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
+    try:
+        np.savez_compressed(tmp, **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def evaluate(cfg: DictConfig) -> dict[str, float]:
+    """Re-test ``cfg.ckpt_path`` on ``cfg.data``'s test split into ``metrics.json`` and predictions.
+
+    The network and its representation come from the checkpoint (``cfg.representation`` is replaced by the
+    checkpoint's, so the data is encoded the way the network was trained).
+    """
+    from hydra.utils import instantiate
+
+    from .checkpoint import read_checkpoint
+    from .module import Ev2HandsModule
+
+    checkpoint_path = Path(str(cfg.ckpt_path))
+    checkpoint = read_checkpoint(checkpoint_path)
+    hparams = checkpoint["hyper_parameters"]
+    representation = dict(hparams.get("representation") or {})
+    data_cfg = OmegaConf.to_container(cfg.data, resolve=False)
+    assert isinstance(data_cfg, dict)
+    for key in ("num_points", "counts"):
+        if key in representation:
+            data_cfg[key] = representation[key]
+    if "name" in representation:
+        data_cfg["representation"] = representation["name"]
+    if representation.get("name") == "lnes" and "window_us" in representation:
+        data_cfg["lnes_window_us"] = representation["window_us"]
+    data_node = OmegaConf.create(data_cfg)
+    data_node._set_parent(cfg)  # interpolations such as ${seed} still resolve against the root
+    datamodule = instantiate(data_node)
+    datamodule.prepare_data()
+    output_dir = Path(cfg.output_dir) if cfg.get("output_dir") else checkpoint_path.parent.parent / "eval"
+    output_dir.mkdir(parents=True, exist_ok=True)
+    module = Ev2HandsModule(
+        net=hparams["net"], loss=hparams.get("loss") or {"mode": "synthetic"},
+        optimizer=hparams.get("optimizer"), scheduler=hparams.get("scheduler"), representation=representation,
+        camera=hparams.get("camera"), presence_threshold=float(hparams.get("presence_threshold", 0.5)),
+        run=hparams.get("run"),
+    )  # fmt: skip
+    from .checkpoint import load_weights, network_state_dict
+
+    load_weights(module.net, network_state_dict(checkpoint), checkpoint_path, strict=True,
+                 source_config=hparams["net"], target_config=module.hparams["net"])  # fmt: skip
+    if "output_prior" in checkpoint:
+        pass
+    loggers = _instantiate_dict(cfg.get("logger"), "logger")
+    trainer = instantiate(
+        cfg.trainer, logger=loggers or False, callbacks=[], default_root_dir=str(output_dir)
+    )
+    trainer.test(module, datamodule=datamodule)
+    prior = compute_prior(datamodule, split="train") if datamodule_has_train_mano(datamodule) else None
+    metrics = write_run_files(output_dir, module, prior)
+    metrics["output_dir"] = str(output_dir)  # type: ignore[assignment]
+    return metrics
+
+
+def datamodule_has_train_mano(datamodule: Any) -> bool:
+    """Synthetic data whose train split can give the mean-pose baseline."""
+    return datamodule_has_mano(datamodule)

@@ -1,0 +1,73 @@
+"""Every experiment preset composes, instantiates, and switches what its name says."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra.utils import instantiate
+
+from ev2hands.paths import CONF_DIR
+from ev2hands.training.run import build_module
+
+PRESETS = sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml"))
+
+#: (representation, attention, seg weight > 0, ial weight > 0) of each row of Table 3.
+TABLE3 = {
+    "ablation_lnes": ("lnes", "none", False, False),
+    "ablation_raw": ("raw", "none", False, False),
+    "ablation_ec": ("ec", "none", False, False),
+    "ablation_att": ("ec", "feature_wise", False, False),
+    "ablation_seg": ("ec", "feature_wise", True, False),
+    "ablation_ial": ("ec", "feature_wise", True, True),
+}
+
+
+def test_presets_are_exactly_the_papers_rows() -> None:
+    assert PRESETS == sorted([*TABLE3, "finetune_real", "quickstart"])
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_preset_composes_and_instantiates(preset, compose_train, train_dataset, real_root) -> None:
+    root = real_root if preset == "finetune_real" else train_dataset
+    cfg = compose_train(f"+experiment={preset}", f"data.root={root}")
+    assert cfg.name == preset
+    datamodule = instantiate(cfg.data)
+    datamodule.prepare_data()
+    module = build_module(cfg, camera=None)
+    assert module.hparams["net"]["in_channels"] == cfg.representation.channels
+    assert module.hparams["run"]["name"] == preset
+    if preset in TABLE3:
+        representation, attention, seg, ial = TABLE3[preset]
+        assert cfg.representation.name == representation
+        assert module.hparams["net"]["name"] == ("lnes" if representation == "lnes" else "ev2hands")
+        assert cfg.attention.name == attention
+        weights = module.hparams["loss"]["weights"]
+        assert (weights["seg"] > 0) is seg and (weights["intersection"] > 0) is ial
+    if preset == "finetune_real":
+        assert type(datamodule).__name__ == "RealEventsDataModule"
+        assert module.hparams["loss"]["mode"] == "real" and module.hparams["loss"]["weights"]["seg"] == 0
+        assert set(cfg.data.val_subjects).isdisjoint(cfg.data.test_subjects)
+
+
+def test_paper_scale_switch(compose_train, train_dataset) -> None:
+    cfg = compose_train("scale=paper", "trainer=gpu", f"data.root={train_dataset}", fast=False)
+    assert cfg.model.net.size == "paper" and cfg.data.batch_size == 128
+    assert cfg.model.optimizer.lr == pytest.approx(5e-5) and cfg.trainer.max_steps == 800_000
+    assert cfg.trainer.accelerator == "gpu" and cfg.trainer.precision == "bf16-mixed"
+    ddp = compose_train("trainer=ddp", f"data.root={train_dataset}")
+    assert ddp.trainer.strategy == "ddp"
+
+
+def test_unknown_preset_lists_the_presets(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", "ev2hands", "+experiment=ablation_nope", f"hydra.run.dir={tmp_path}"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode != 0
+    assert "ablation_nope" in result.stderr
+    for preset in PRESETS:
+        assert preset in result.stderr
+    assert "Traceback" not in result.stderr

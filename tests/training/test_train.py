@@ -1,0 +1,174 @@
+"""Training runs end to end: fast_dev_run per variant, run files, resume, init_from, NaN, mismatches."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from ev2hands.training.checkpoint import CheckpointError, read_checkpoint
+from ev2hands.training.run import train
+
+RUN_FILES = ("metrics.json", "test_predictions.npz", "run_info.json", "pck_curves.png")
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["representation=ec", "attention=feature_wise"],
+        ["representation=ec", "attention=none"],
+        ["representation=raw", "attention=feature_wise"],
+        ["representation=raw", "attention=none"],
+        ["representation=lnes", "attention=none", "seg=none"],
+    ],
+    ids=["ec-att", "ec-noatt", "raw-att", "raw-noatt", "lnes"],
+)
+def test_fast_dev_run_each_variant(overrides, compose_train, train_dataset) -> None:
+    cfg = compose_train(*overrides, f"data.root={train_dataset}", "trainer.fast_dev_run=true")
+    metrics = train(cfg)
+    assert np.isfinite(metrics["test/mpjpe_mm"])
+
+
+def test_fast_dev_run_finetune_real(compose_train, real_root, train_dataset, tmp_path) -> None:
+    pretrain = compose_train(f"data.root={train_dataset}", "trainer.max_steps=1", output=tmp_path / "pre")
+    train(pretrain)
+    ckpt = tmp_path / "pre" / "checkpoints" / "last.ckpt"
+    cfg = compose_train("+experiment=finetune_real", f"data.root={real_root}", f"init_from={ckpt}",
+                        "trainer.fast_dev_run=true", output=tmp_path / "ft")  # fmt: skip
+    metrics = train(cfg)
+    assert np.isfinite(metrics["test/r_auc"])
+    assert "baseline/r_auc" not in metrics  # real data has no MANO targets for a mean-pose prior
+
+
+def test_max_steps_2_writes_every_run_file(compose_train, train_dataset, tmp_path) -> None:
+    run = tmp_path / "run"
+    cfg = compose_train(f"data.root={train_dataset}", "trainer.max_steps=2", "logger=csv", output=run)
+    metrics = train(cfg)
+    for name in RUN_FILES:
+        assert (run / name).is_file() and (run / name).stat().st_size > 0, name
+    assert (run / "checkpoints" / "last.ckpt").is_file()
+    assert (run / "csv" / "metrics.csv").is_file()
+    saved = json.loads((run / "metrics.json").read_text())
+    for key in (
+        "test/r_auc",
+        "test/rr_auc",
+        "test/r_auc_50",
+        "test/mpjpe_mm",
+        "test/coll_pct",
+        "test/seg_miou",
+    ):
+        assert key in saved, key
+    assert saved["test/r_auc"] == pytest.approx(metrics["test/r_auc"])
+    predictions = np.load(run / "test_predictions.npz")
+    n = int(saved["test/num_windows"])
+    assert predictions["pred_joints"].shape == (n, 2, 21, 3) == predictions["gt_joints"].shape
+    assert predictions["present"].shape == (n, 2) and predictions["present"].dtype == bool
+    assert predictions["t_end_us"].shape == (n,) and predictions["action"].shape == (n,)
+    # anyone can recompute the metrics from the predictions
+    from ev2hands.metrics import pck_auc
+
+    recomputed = pck_auc(predictions["pred_joints"], predictions["gt_joints"], "relative",
+                         present=predictions["present"])  # fmt: skip
+    assert recomputed == pytest.approx(saved["test/r_auc"], abs=1e-9)
+    checkpoint = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
+    assert checkpoint["hyper_parameters"]["net"]["name"] == "ev2hands"
+    assert not any("hand_model" in k or "shapedirs" in k for k in checkpoint["state_dict"])
+
+
+def _net_state(path: Path) -> dict[str, torch.Tensor]:
+    return {k: v for k, v in read_checkpoint(path)["state_dict"].items() if k.startswith("net.")}
+
+
+def test_resume_gives_the_weights_of_an_uninterrupted_run(compose_train, train_dataset, tmp_path) -> None:
+    common = [f"data.root={train_dataset}", "trainer.limit_train_batches=3", "trainer.max_steps=-1",
+              "test=false", "trainer.val_check_interval=null", "trainer.check_val_every_n_epoch=1",
+              "trainer.limit_val_batches=1"]  # fmt: skip
+    train(compose_train(*common, "trainer.max_epochs=2", output=tmp_path / "full"))
+    train(compose_train(*common, "trainer.max_epochs=1", output=tmp_path / "half"))
+    half = tmp_path / "half" / "checkpoints" / "last.ckpt"
+    train(compose_train(*common, "trainer.max_epochs=2", f"ckpt_path={half}", output=tmp_path / "resumed"))
+    full = _net_state(tmp_path / "full" / "checkpoints" / "last.ckpt")
+    resumed = _net_state(tmp_path / "resumed" / "checkpoints" / "last.ckpt")
+    assert full.keys() == resumed.keys()
+    for key in full:
+        torch.testing.assert_close(resumed[key], full[key], rtol=0, atol=1e-6, msg=key)
+    first = _net_state(half)
+    assert any(not torch.equal(first[k], full[k]) for k in full if full[k].is_floating_point())
+
+
+def test_init_from_loads_weights_with_a_fresh_optimizer(compose_train, train_dataset, tmp_path) -> None:
+    train(
+        compose_train(
+            f"data.root={train_dataset}", "trainer.max_steps=3", "test=false", output=tmp_path / "a"
+        )
+    )
+    source = tmp_path / "a" / "checkpoints" / "last.ckpt"
+    overrides = [f"data.root={train_dataset}", f"init_from={source}", "trainer.max_steps=1", "test=false",
+                 "model.optimizer.lr=0.0", "model.scheduler.name=none"]  # fmt: skip
+    cfg = compose_train(*overrides, output=tmp_path / "b")
+    train(cfg)
+    after = read_checkpoint(tmp_path / "b" / "checkpoints" / "last.ckpt")
+    assert after["global_step"] == 1  # counted from 0, not from the source's 3 steps
+    adam_state = after["optimizer_states"][0]["state"]
+    assert all(int(s["step"]) == 1 for s in adam_state.values())
+    before = _net_state(source)
+    for key, value in before.items():
+        if "running" in key or "num_batches" in key:
+            continue  # batch-norm statistics move in train mode even at lr 0
+        torch.testing.assert_close(after["state_dict"][key], value, msg=key)
+
+
+def test_checkpoint_of_another_variant_names_the_keys(compose_train, train_dataset, tmp_path) -> None:
+    overrides = [f"data.root={train_dataset}", "representation=raw", "trainer.max_steps=1", "test=false"]
+    train(compose_train(*overrides, output=tmp_path / "raw"))
+    ckpt = tmp_path / "raw" / "checkpoints" / "last.ckpt"
+    cfg = compose_train(
+        f"data.root={train_dataset}", "representation=ec", f"init_from={ckpt}", output=tmp_path / "ec"
+    )
+    with pytest.raises(CheckpointError) as info:
+        train(cfg)
+    message = str(info.value)
+    assert str(ckpt) in message and "in_channels (4 vs 5)" in message and "with another shape" in message
+
+
+def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(
+    compose_train, train_dataset, tmp_path, monkeypatch
+):
+    from ev2hands.training.module import Ev2HandsModule, NonFiniteLossError
+
+    original = Ev2HandsModule._losses
+
+    def poisoned(self, outputs, batch):
+        total, terms = original(self, outputs, batch)
+        if self.global_step >= 2:
+            total = total * float("nan")
+        return total, terms
+
+    monkeypatch.setattr(Ev2HandsModule, "_losses", poisoned)
+    cfg = compose_train(f"data.root={train_dataset}", "trainer.max_steps=10", output=tmp_path / "nan")
+    with pytest.raises(NonFiniteLossError, match="step 2") as info:
+        train(cfg)
+    last = tmp_path / "nan" / "checkpoints" / "last.ckpt"
+    assert str(last) in str(info.value)
+    checkpoint = read_checkpoint(last)
+    assert checkpoint["global_step"] == 2
+    assert all(torch.isfinite(v).all() for v in checkpoint["state_dict"].values() if v.is_floating_point())
+
+
+def test_missing_dataset_names_the_generate_command(compose_train, tmp_path) -> None:
+    from ev2hands.data import DatasetNotFoundError
+
+    cfg = compose_train(f"data.root={tmp_path / 'nowhere'}")
+    with pytest.raises(DatasetNotFoundError, match=r"python -m ev2hands\.generate size=quick output_dir="):
+        train(cfg)
+
+
+def test_foreign_checkpoint_is_refused(compose_train, train_dataset, tmp_path) -> None:
+    bogus = tmp_path / "foreign.ckpt"
+    torch.save({"state_dict": {"w": torch.zeros(1)}, "hyper_parameters": {}}, bogus)
+    cfg = compose_train(f"data.root={train_dataset}", f"init_from={bogus}")
+    with pytest.raises(CheckpointError, match=r"hyper_parameters\.net"):
+        train(cfg)
