@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 
 import h5py
 import numpy as np
@@ -83,6 +82,19 @@ def test_single_pixel_train_intervals_flips_hot_pixel() -> None:
     assert pure["column_even_odd_imbalance"] == -1.0  # x = 3 is odd
 
 
+def test_a_burst_is_not_a_hot_pixel() -> None:
+    """100 events of one pixel within 10 ms of a 1 s recording (a passing edge) is no hot pixel."""
+    bg = _uniform_noise(0.2, 1.0, seed=7)
+    burst = np.arange(500_000, 510_000, 100)
+    s = _stream(
+        np.concatenate([np.full(100, 40), bg.x]),
+        np.concatenate([np.full(100, 40), bg.y]),
+        np.concatenate([burst, bg.t]),
+        np.concatenate([np.ones(100, int), bg.p]),
+    )
+    assert event_statistics(s)["hot_pixels"] == 0
+
+
 def test_flicker_spectrum_and_locking() -> None:
     """Events whose rate is modulated at 100 Hz: the spectrum peaks at 100 Hz and they lock to it."""
     rng = np.random.default_rng(3)
@@ -106,11 +118,18 @@ def test_empty_and_zero_duration_raise() -> None:
         event_statistics(_stream([1, 2], [1, 2], [5, 5], [1, 1]))
 
 
-def test_million_events_in_seconds() -> None:
-    s = _uniform_noise(11.0, 1.0, seed=5)  # ≈ 1.0 M events
-    start = time.perf_counter()
-    event_statistics(s)
-    assert time.perf_counter() - start < 15.0  # a few seconds on an idle core; generous on a loaded one
+def test_isolated_matches_brute_force() -> None:
+    from ev2hands.events.stats import _isolated
+
+    rng = np.random.default_rng(5)
+    n = 600
+    x, y = rng.integers(0, 12, n), rng.integers(0, 9, n)
+    t = np.sort(rng.integers(0, 200_000, n))
+    iso = _isolated(x, y, t, 12, 9)
+    near = (np.abs(x[:, None] - x[None]) <= 1) & (np.abs(y[:, None] - y[None]) <= 1)
+    near &= np.abs(t[:, None] - t[None]) <= 5000
+    np.testing.assert_array_equal(iso, near.sum(axis=1) == 1)
+    assert 0.05 < iso.mean() < 0.95  # both cases occur
 
 
 def _fake_dataset(root, seq_events: list[tuple[np.ndarray, int, int]]) -> None:

@@ -12,6 +12,7 @@ are event files in any format :func:`ev2hands.events.read_events` reads, or synt
 
 from __future__ import annotations
 
+import itertools
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +26,7 @@ __all__ = [
     "STAT_DOC",
     "STAT_KEYS",
     "Source",
+    "aggregate_statistics",
     "dataset_sources",
     "event_frame",
     "event_statistics",
@@ -37,6 +39,7 @@ ISOLATION_PX = 1
 ISOLATION_US = 5000
 HOT_FACTOR = 10.0
 HOT_MIN_RATE_HZ = 20.0
+HOT_MIN_SPREAD = 0.5
 MAINS_HZ = (100.0, 120.0)
 
 # key → (description with unit, format)
@@ -82,35 +85,48 @@ def _percentiles(values: np.ndarray, qs: tuple[float, ...]) -> list[float]:
 
 
 def _isolated(x: np.ndarray, y: np.ndarray, t: np.ndarray, width: int, height: int) -> np.ndarray:
-    """bool (N,): no other event within ±ISOLATION_PX pixels and ±ISOLATION_US µs (own pixel included)."""
+    """bool (N,): no other event within ±ISOLATION_PX pixels and ±ISOLATION_US µs (own pixel included).
+
+    Events are put in (pixel, time) key order; for a fixed neighbour offset the query keys are then sorted
+    too, so the nine ``searchsorted`` passes walk memory in order.
+    """
     t_rel = t - t[0]
     span = np.int64(t_rel[-1]) + 2 * ISOLATION_US + 2
     pix = y.astype(np.int64) * width + x.astype(np.int64)
     key = pix * span + t_rel
     order = np.argsort(key, kind="stable")
     sorted_key = key[order]
+    xs, ys, ts = x[order].astype(np.int64), y[order].astype(np.int64), t_rel[order]
+    lo_t = np.maximum(ts - ISOLATION_US, 0)
+    hi_t = ts + ISOLATION_US
     neighbours = np.zeros(len(t), dtype=np.int64)
-    xi, yi = x.astype(np.int64), y.astype(np.int64)
     for dy in range(-ISOLATION_PX, ISOLATION_PX + 1):
         for dx in range(-ISOLATION_PX, ISOLATION_PX + 1):
-            qx, qy = xi + dx, yi + dy
+            qx, qy = xs + dx, ys + dy
             ok = (qx >= 0) & (qx < width) & (qy >= 0) & (qy < height)
             q = (qy * width + qx)[ok] * span
-            lo = np.searchsorted(sorted_key, q + np.maximum(t_rel[ok] - ISOLATION_US, 0), side="left")
-            hi = np.searchsorted(sorted_key, q + t_rel[ok] + ISOLATION_US, side="right")
+            lo = np.searchsorted(sorted_key, q + lo_t[ok], side="left")
+            hi = np.searchsorted(sorted_key, q + hi_t[ok], side="right")
             neighbours[ok] += hi - lo
-    return neighbours <= 1  # the event itself is counted once (own pixel, dx = dy = 0)
+    out = np.empty(len(t), dtype=bool)
+    out[order] = neighbours <= 1  # the event itself is counted once (own pixel, dx = dy = 0)
+    return out
 
 
-def _hot_pixels(counts: np.ndarray, duration_s: float) -> np.ndarray:
-    """bool (H, W): rate ≥ HOT_MIN_RATE_HZ and ≥ HOT_FACTOR × the mean of its 8 neighbours (+1 event)."""
+def _hot_pixels(counts: np.ndarray, spread_us: np.ndarray, duration_s: float) -> np.ndarray:
+    """bool (H, W): rate ≥ HOT_MIN_RATE_HZ, ≥ HOT_FACTOR × the mean of its 8 neighbours (+1 event), and
+    firing over at least HOT_MIN_SPREAD of the recording (first to last event), unlike a passing edge."""
     padded = np.pad(counts.astype(np.float64), 1)
     h, w = counts.shape
     box = sum(padded[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w] for dy in (-1, 0, 1) for dx in (-1, 0, 1))
     valid = np.pad(np.ones_like(counts, dtype=np.float64), 1)
     n_nb = sum(valid[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w] for dy in (-1, 0, 1) for dx in (-1, 0, 1)) - 1
     neighbour_mean = (box - counts) / n_nb
-    return (counts >= HOT_MIN_RATE_HZ * duration_s) & (counts >= HOT_FACTOR * (neighbour_mean + 1.0))
+    return (
+        (counts >= HOT_MIN_RATE_HZ * duration_s)
+        & (counts >= HOT_FACTOR * (neighbour_mean + 1.0))
+        & (spread_us >= HOT_MIN_SPREAD * duration_s * 1e6)
+    )
 
 
 def event_statistics(
@@ -123,7 +139,9 @@ def event_statistics(
 
     Args:
         stream_or_path: an :class:`EventStream`, an event file (any format :func:`read_events` reads) or a
-            synthetic dataset directory (all of it; ``DIR:split[:action]`` selects, see :func:`load_source`).
+            synthetic dataset directory (all of it; ``DIR:split[:action]`` selects, see :func:`load_source`;
+            each sequence is measured on its own and the results combined, see :func:`aggregate_statistics`),
+            or a :class:`Source`.
         max_events: if given, only the first ``max_events`` events are used.
         read_options: passed to the reader for a file path.
 
@@ -133,11 +151,15 @@ def event_statistics(
     Raises:
         ValueError: the stream is empty or spans no time (naming the source).
     """
-    if isinstance(stream_or_path, EventStream):
-        stream, name = stream_or_path, "stream"
+    if isinstance(stream_or_path, Source):
+        src = stream_or_path
+    elif isinstance(stream_or_path, EventStream):
+        src = Source("stream", stream_or_path)
     else:
         src = load_source(stream_or_path, **read_options)
-        stream, name = src.stream, src.name
+    if src.sequences and max_events is None:
+        return aggregate_statistics([event_statistics(seq) for seq in src.sequences if _has_span(seq)])
+    stream, name = src.stream, src.name
     if max_events is not None:
         stream = stream[: int(max_events)]
     n = len(stream.t)
@@ -200,7 +222,11 @@ def event_statistics(
     out["isolated_fraction"] = float(iso.mean())
     out["isolated_rate_hz_per_pixel"] = float(iso.sum()) / duration_s / npix
     counts = np.bincount(pix, minlength=npix).reshape(height, width)
-    hot = _hot_pixels(counts, duration_s)
+    first = np.r_[True, ~same]  # sp sorted by pixel: run starts and ends
+    last = np.r_[~same, True]
+    spread = np.zeros(npix, dtype=np.int64)
+    spread[sp[first]] = st[last] - st[first]
+    hot = _hot_pixels(counts, spread.reshape(height, width), duration_s)
     hot_counts = counts[hot]
     out["hot_pixels"] = float(hot.sum())
     rates = hot_counts / duration_s
@@ -210,6 +236,55 @@ def event_statistics(
     out.update(_spectrum(t_rel, span_us))
     col = np.bincount(x & 1, minlength=2)
     out["column_even_odd_imbalance"] = float(col[0] - col[1]) / n
+    return out
+
+
+def _has_span(stream: EventStream) -> bool:
+    return len(stream.t) > 1 and int(stream.t[-1]) > int(stream.t[0])
+
+
+_SUMMED = ("num_events", "duration_s")
+_BY_TIME = (
+    "window_2ms_median",
+    "window_2ms_p10",
+    "window_2ms_p90",
+    "window_2048_span_ms",
+    "active_pixels_2ms",
+    "active_pixels_10ms",
+    "hot_pixels",
+    "hot_pixel_rate_hz_median",
+    "hot_pixel_rate_hz_max",
+    "spectrum_peak_hz",
+    "spectrum_peak_ratio",
+    "mains_locking_100hz",
+    "mains_locking_120hz",
+    "isolated_rate_hz_per_pixel",
+)
+
+
+def aggregate_statistics(parts: list[dict[str, float]]) -> dict[str, float]:
+    """Combine the statistics of several recordings (the sequences of a synthetic dataset).
+
+    Totals are summed and the rates recomputed from them; window, hot-pixel, spectrum and isolated-rate
+    statistics are duration-weighted means over the recordings (``hot_pixels`` = mean count per recording:
+    each synthetic sequence draws its own hot pixels); per-event statistics (ON fraction, intervals,
+    isolated share, flips, ...) are event-weighted means. NaNs are left out of the means.
+    """
+    if not parts:
+        raise ValueError("event_statistics: no sequence with events to measure")
+    out: dict[str, float] = {k: float(sum(p[k] for p in parts)) for k in _SUMMED}
+    out["width"], out["height"] = parts[0]["width"], parts[0]["height"]
+    out["events_per_s"] = out["num_events"] / out["duration_s"]
+    out["events_per_pixel_per_s"] = out["events_per_s"] / (out["width"] * out["height"])
+    t_w = np.array([p["duration_s"] for p in parts])
+    e_w = np.array([p["num_events"] for p in parts])
+    for key in STAT_KEYS:
+        if key in out:
+            continue
+        values = np.array([p.get(key, float("nan")) for p in parts], dtype=np.float64)
+        weights = t_w if key in _BY_TIME else e_w
+        ok = np.isfinite(values)
+        out[key] = float(np.average(values[ok], weights=weights[ok])) if ok.any() else float("nan")
     return out
 
 
@@ -245,6 +320,8 @@ class Source:
 
     name: str
     stream: EventStream
+    sequences: tuple[EventStream, ...] = ()
+    """For a synthetic dataset: each sequence on its own (statistics are per sequence, then combined)."""
 
 
 def _split_spec(spec: str) -> tuple[Path, str | None, str | None]:
@@ -285,7 +362,9 @@ def _read_shard_sequences(shard: Path, action_index: int | None) -> tuple[list[n
     return parts, width, height  # type: ignore[return-value]
 
 
-def _dataset_stream(root: Path, split: str | None, action: str | None) -> EventStream:
+def _dataset_stream(
+    root: Path, split: str | None, action: str | None
+) -> tuple[EventStream, tuple[EventStream, ...]]:
     import json
 
     manifest_path = root / "manifest.json"
@@ -313,9 +392,11 @@ def _dataset_stream(root: Path, split: str | None, action: str | None) -> EventS
     if not chunks:
         raise ValueError(f"{root}: no sequences for split={split!r}, action={action!r}")
     ev = np.concatenate(chunks)
-    return EventStream.from_arrays(
+    whole = EventStream.from_arrays(
         ev["x"], ev["y"], ev["t"], ev["p"], width, height, source=str(root), validate=False
     )
+    bounds = np.cumsum([0] + [len(c) for c in chunks])
+    return whole, tuple(whole[int(a) : int(b)] for a, b in itertools.pairwise(bounds))
 
 
 def load_source(spec: str | os.PathLike[str], **read_options: Any) -> Source:
@@ -329,7 +410,8 @@ def load_source(spec: str | os.PathLike[str], **read_options: Any) -> Source:
         if not (path / "manifest.json").is_file():
             raise ValueError(f"{path}: a directory but not a synthetic dataset (no manifest.json)")
         name = path.name + "".join(f":{s}" for s in (split, action) if s)
-        return Source(name, _dataset_stream(path, split, action))
+        whole, sequences = _dataset_stream(path, split, action)
+        return Source(name, whole, sequences)
     from ev2hands.events.readers import read_events
 
     name = f"{path.parent.name}/{path.name}" if path.parent.name else path.name

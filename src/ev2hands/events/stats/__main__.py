@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     for spec in specs:
         try:
             src = load_source(spec)
-            stats = event_statistics(src.stream, max_events=args.max_events)
+            stats = event_statistics(src, max_events=args.max_events)
         except (ValueError, OSError) as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
