@@ -21,8 +21,8 @@ window:
   batch_size: 64           # windows per network call
 
 presence:                  # hysteresis on sigmoid(presence_logit), per hand
-  on: 0.6
-  off: 0.4
+  on_threshold: 0.6     # a hand turns on at p >= this
+  off_threshold: 0.4    # ... and off at p <= this
 
 smoothing:
   method: one_euro         # one_euro | kalman | none
