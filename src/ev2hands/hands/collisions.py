@@ -24,7 +24,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
-import numba
 import numpy as np
 import torch
 
@@ -149,7 +148,9 @@ def find_collisions(
         vertices: `(B,V,3)` torch (CPU or CUDA) or numpy, any units (hands: metres).
         faces: `(F,3)` integer indices.
         touching_counts_as_collision: also report touching pairs (see module docstring).
-        num_threads: samples processed in parallel (default `numba.get_num_threads()`).
+        num_threads: samples processed in parallel threads (default `torch.get_num_threads()`; not
+            `numba.get_num_threads()`, which starts numba's OpenMP pool, whose spinning threads slowed
+            every later torch op ~1000x on a loaded 2-core machine).
         broad_phase: "grid" (uniform grid, default) or "sweep" (sort-and-sweep); same result.
 
     Returns:
@@ -163,7 +164,7 @@ def find_collisions(
     vertices_np = np.ascontiguousarray(vertices_t.detach().to("cpu", torch.float64).numpy())
     faces_np = np.ascontiguousarray(faces_t.cpu().numpy())
     num_samples = vertices_np.shape[0]
-    workers = min(num_samples, num_threads if num_threads is not None else numba.get_num_threads())
+    workers = min(num_samples, num_threads if num_threads is not None else torch.get_num_threads())
 
     def run(b: int) -> np.ndarray:
         return kernel(vertices_np[b], faces_np, touching_counts_as_collision)
