@@ -16,3 +16,4 @@ count_stride: null  # events between count-window starts; null = count // 2
 label_rule: ${oc.select:representation.label_rule,unanimous}
 augment: ${augment}
 seed: ${oc.select:seed,0}
+verify: quick       # quick | full | none: shard checks against the manifest on open (docs/data.md)

@@ -45,9 +45,10 @@ def write_shard(path: Path, split: str, spec: ShardSpec) -> dict:
     gt: dict[str, list[np.ndarray]] = {k: [] for k in
                                        ("t", "joints", "present", "global_orient", "hand_pose", "betas",
                                         "transl", "action", "sequence")}  # fmt: skip
-    event_offset, gt_offset, seq_actions = [0], [0], []
+    event_offset, gt_offset, seq_actions, t_starts = [0], [0], [], []
     t0 = 1_000_000
     for s in range(spec.num_sequences):
+        t_starts.append(t0)
         n = spec.rate_per_ms * spec.duration_us // 1000
         t = np.sort(rng.integers(t0, t0 + spec.duration_us, n))
         if spec.silent_span_us is not None:
@@ -99,14 +100,25 @@ def write_shard(path: Path, split: str, spec: ShardSpec) -> dict:
         seqs["gt_offset"] = np.asarray(gt_offset, np.int64)
         seqs["action"] = np.asarray(seq_actions, np.int16)
         seqs["subject"] = np.arange(spec.num_sequences, dtype=np.int32)
+        seqs["t_start_us"] = np.asarray(t_starts, np.int64)
+        seqs["duration_us"] = np.full(spec.num_sequences, spec.duration_us, np.int64)
         cam = f.create_group("camera")
         cam["K"] = K_SYNTH
         cam["K"].attrs["width"] = WIDTH
         cam["K"].attrs["height"] = HEIGHT
         f.attrs.update(split=split, seed=spec.seed, config="size: test", format_version=1)
     tmp.rename(path)
-    return {"file": path.name, "split": split, "num_events": int(event_offset[-1]),
-            "num_gt": int(gt_offset[-1]), "num_sequences": spec.num_sequences}  # fmt: skip
+    entry = {"file": path.name, "split": split, "num_events": int(event_offset[-1]),
+             "num_gt": int(gt_offset[-1]), "num_sequences": spec.num_sequences}  # fmt: skip
+    if spec.extras.get("summary", True):  # what the generator records (docs/data.md, "Verification")
+        from ev2hands.synth.dataset.integrity import content_summary
+        from ev2hands.synth.dataset.manifest import file_sha256
+
+        with h5py.File(path, "r") as f:
+            entry["summary"] = content_summary(f)
+        entry["size_bytes"] = path.stat().st_size
+        entry["sha256"] = file_sha256(path)
+    return entry
 
 
 def write_dataset(root: Path, shards: dict[str, list[ShardSpec]]) -> Path:

@@ -232,6 +232,8 @@ def test_empty_and_unknown_split(tmp_path: Path, tiny_dataset: Path) -> None:
     shutil.copytree(tiny_dataset, root)
     manifest = json.loads((root / "manifest.json").read_text())
     manifest["splits"]["val"] = []
+    manifest["shards"] = [e for e in manifest["shards"] if e["split"] != "val"]
+    (root / "val-00000.h5").unlink()  # a listed-nowhere shard file is an integrity error (test_integrity.py)
     (root / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(ValueError, match="split 'val' lists no shards"):
         SyntheticEventsDataset(root, "val")
@@ -249,7 +251,7 @@ def test_shard_missing_from_disk(tmp_path: Path, tiny_dataset: Path) -> None:
 
 def test_shard_with_disagreeing_array_lengths(tmp_path: Path) -> None:
     root = write_dataset(tmp_path / "bad", {"val": [ShardSpec(extras={"truncate_events": ("p",)})]})
-    with pytest.raises(ValueError, match=r"val-00000\.h5: 'events/p' has"):
+    with pytest.raises(ValueError, match=r"val-00000\.h5: field 'events/p' has"):
         SyntheticEventsDataset(root, "val")
 
 

@@ -1,9 +1,12 @@
 """``python -m ev2hands.data data=synthetic|real representation=ec|raw|lnes data.root=DIR``.
 
-Builds the configured DataModule (``conf/data_path.yaml``) and prints split sizes and batch layouts.
+Builds the configured DataModule (``conf/data_path.yaml``) and prints split sizes and batch layouts; any
+error (missing, corrupt or inconsistent data, bad config) is printed and the exit status is 1.
 """
 
 from __future__ import annotations
+
+import sys
 
 import hydra
 from omegaconf import DictConfig
@@ -18,8 +21,13 @@ def main(cfg: DictConfig) -> None:
 
     from ev2hands.data.inspect import describe_datamodule
 
-    datamodule = instantiate(cfg.data)
-    summary = describe_datamodule(datamodule, num_batches=int(cfg.num_batches))
+    try:
+        datamodule = instantiate(cfg.data)
+        summary = describe_datamodule(datamodule, num_batches=int(cfg.num_batches))
+    except Exception as exc:  # any failure (missing or corrupt data, bad config) → message and exit status 1
+        cause = exc.__cause__ if type(exc).__name__ == "InstantiationException" and exc.__cause__ else exc
+        print(f"error: {type(cause).__name__}: {cause}", file=sys.stderr)
+        raise SystemExit(1) from exc
     print(f"{type(datamodule).__name__} at {cfg.data.root} (representation={cfg.representation.name})")
     for split, size in summary["splits"].items():
         print(f"  {split:<5} {size:,} windows")

@@ -164,7 +164,9 @@ class SyntheticEventsDataModule(_EventDataModule):
 
     Window and representation arguments are those of the dataset; ``augment`` (callable or mapping, see
     :func:`build_augment`) applies to the train split only. ``pin_memory=None`` pins only when CUDA is
-    available; workers persist only when ``num_workers > 0``.
+    available; workers persist only when ``num_workers > 0``. ``verify`` (``"quick"`` default, ``"full"``,
+    ``"none"``): how much every shard is checked against the manifest when a split is opened
+    (:mod:`ev2hands.data.verify`).
     """
 
     def __init__(
@@ -189,15 +191,19 @@ class SyntheticEventsDataModule(_EventDataModule):
         eval_batch_size: int | None = None,
         splits: Mapping[str, str] | None = None,
         label_rule: str = "unanimous",
+        verify: str = "quick",
     ) -> None:
         super().__init__(batch_size, num_workers, seed, pin_memory, drop_last, eval_batch_size)
+        from .verify import check_verify
+
+        self.verify = check_verify(verify)
         self.root = Path(root)
         self.augment = build_augment(augment)
         self.split_names = {"train": "train", "val": "val", "test": "test", **dict(splits or {})}
         self.dataset_kwargs: dict[str, Any] = dict(
             representation=representation, window=window, window_us=window_us, stride_us=stride_us,
             min_events=min_events, count=count, count_stride=count_stride, num_points=num_points,
-            counts=counts, seed=seed, lnes_window_us=lnes_window_us, label_rule=label_rule,
+            counts=counts, seed=seed, lnes_window_us=lnes_window_us, label_rule=label_rule, verify=verify,
         )  # fmt: skip
 
     def prepare_data(self) -> None:

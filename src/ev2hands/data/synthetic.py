@@ -18,6 +18,7 @@ from ev2hands.events.stream import EventStream
 from .base import WindowDataset, progress
 from .encode import check_representation, encode_window
 from .targets import project_joints, zero_missing_hands
+from .verify import DatasetIntegrityError, check_item, check_manifest_splits, check_verify, read_shard_arrays
 from .windows import WindowIndex, sequence_windows
 
 __all__ = ["DatasetNotFoundError", "SyntheticEventsDataset", "generate_command", "load_manifest"]
@@ -33,6 +34,17 @@ GT_FIELDS = ("t", "joints", "present", "global_orient", "hand_pose", "betas", "t
 #: A training-time augmentation of a window's raw events: an ``ev2hands.events.augment.EventAugmentation``
 #: or any callable ``augment(stream, rng) -> stream``.
 Augment = Callable[[EventStream, np.random.Generator], EventStream] | Any
+
+
+def _read(dataset: h5py.Dataset, sl: Any, path: Path) -> np.ndarray:
+    """``dataset[sl]``; HDF5 errors (a corrupt chunk) become a ``DatasetIntegrityError`` naming the file."""
+    try:
+        return dataset[sl]
+    except (OSError, RuntimeError) as err:
+        raise DatasetIntegrityError(
+            f"{path}: cannot read dataset '{dataset.name.lstrip('/')}' ({type(err).__name__}: {err}); the "
+            "shard is corrupt — regenerate it"
+        ) from err
 
 
 class DatasetNotFoundError(FileNotFoundError):
@@ -104,6 +116,9 @@ class SyntheticEventsDataset(WindowDataset):
         label_rule: EC per-point labels: ``"unanimous"`` (a pixel whose events disagree → class 3) or
             ``"majority"`` (more than half of the pixel's events, else 3).
         show_progress: a progress bar (stderr) while the shards are indexed (reads every ``events/t``).
+        verify: ``"quick"`` (default: sizes, counts, splits, structure and the content summary written at
+            generation), ``"full"`` (also each shard's sha256 and a scan of every value) or ``"none"``; see
+            :mod:`ev2hands.data.verify`. Each item also checks its own events and targets.
         augment: an ``EventAugmentation`` (or a callable ``augment(stream, rng) -> stream``) applied to the
             raw events when ``train=True``; its ``window_scale_range`` re-cuts time windows as
             ``[t_end - w', t_end)`` (looking back at most the window's own number of events).
@@ -130,6 +145,7 @@ class SyntheticEventsDataset(WindowDataset):
         lnes_window_us: int = 100_000,
         label_rule: str = "unanimous",
         show_progress: bool = True,
+        verify: str = "quick",
     ) -> None:
         check_representation(representation)
         self.root = Path(root)
@@ -146,8 +162,10 @@ class SyntheticEventsDataset(WindowDataset):
         self.window_us = int(window_us)
         self.min_events = None if min_events is None else int(min_events)
         self.epoch = 0
+        self.verify = check_verify(verify)
         self.manifest = load_manifest(self.root)
         manifest_path = self.root / MANIFEST_NAME
+        self._entries = check_manifest_splits(self.manifest, manifest_path, self.verify)
         splits = self.manifest["splits"]
         if split not in splits:
             raise ValueError(f"{manifest_path}: no split {split!r}; available splits: {sorted(splits)}")
@@ -189,54 +207,11 @@ class SyntheticEventsDataset(WindowDataset):
             raise FileNotFoundError(
                 f"{self.root / MANIFEST_NAME}: shard {name!r} of split {self.split!r} is missing ({path})"
             )
-        with h5py.File(path, "r") as f:
-            for group, fields in (("events", EVENT_FIELDS), ("gt", GT_FIELDS)):
-                for field in fields:
-                    if f"{group}/{field}" not in f:
-                        raise ValueError(f"{path}: dataset '{group}/{field}' is missing")
-            n_events = len(f["events/t"])
-            for field in EVENT_FIELDS:
-                if len(f[f"events/{field}"]) != n_events:
-                    raise ValueError(
-                        f"{path}: 'events/{field}' has {len(f[f'events/{field}'])} entries, "
-                        f"'events/t' has {n_events}"
-                    )
-            n_gt = len(f["gt/t"])
-            for field in GT_FIELDS:
-                if f[f"gt/{field}"].shape[0] != n_gt:
-                    raise ValueError(
-                        f"{path}: 'gt/{field}' has {f[f'gt/{field}'].shape[0]} rows, 'gt/t' has {n_gt}"
-                    )
-            event_offset = np.asarray(f["sequences/event_offset"][:], dtype=np.int64)
-            gt_offset = np.asarray(f["sequences/gt_offset"][:], dtype=np.int64)
-            for label, offsets, total in (
-                ("event_offset", event_offset, n_events),
-                ("gt_offset", gt_offset, n_gt),
-            ):
-                rising = len(offsets) >= 2 and offsets[0] == 0 and offsets[-1] == total
-                if not rising or np.any(np.diff(offsets) < 0):
-                    raise ValueError(
-                        f"{path}: 'sequences/{label}' must rise from 0 to {total}, got {offsets.tolist()[:8]}"
-                    )
-            num_seq = len(event_offset) - 1
-            if len(gt_offset) - 1 != num_seq:
-                raise ValueError(
-                    f"{path}: 'sequences/gt_offset' has {len(gt_offset) - 1} sequences, "
-                    f"'sequences/event_offset' has {num_seq}"
-                )
-            K = np.asarray(f["camera/K"][:], dtype=np.float64)
-            if K.shape != (3, 3):
-                raise ValueError(f"{path}: 'camera/K' must have shape (3, 3), got {K.shape}")
-            width, height = int(f["camera/K"].attrs["width"]), int(f["camera/K"].attrs["height"])
-            t = np.asarray(f["events/t"][:], dtype=np.int64)
-            gt_t = np.asarray(f["gt/t"][:], dtype=np.int64)
-            gt_sequence = np.asarray(f["gt/sequence"][:])
-            actions = np.asarray(f["sequences/action"][:], dtype=np.int64)
-            subjects = (
-                np.asarray(f["sequences/subject"][:], dtype=np.int64)
-                if "sequences/subject" in f
-                else np.zeros(num_seq, np.int64)
-            )
+        a = read_shard_arrays(path, self.split, self._entries.get(name), self.manifest, self.verify)
+        K, width, height, t, gt_t = a.K, a.width, a.height, a.t, a.gt_t
+        gt_sequence, actions, subjects = a.gt_sequence, a.actions, a.subjects
+        event_offset, gt_offset = a.event_offset, a.gt_offset
+        num_seq = len(event_offset) - 1
         parts = []
         seq_ids = np.full(num_seq, -1, np.int64)
         for s in range(num_seq):
@@ -279,7 +254,11 @@ class SyntheticEventsDataset(WindowDataset):
             self._pid = os.getpid()
         handles = self._files.get(number)
         if handles is None:
-            f = h5py.File(self.root / self.shards[number].file, "r", rdcc_nbytes=CHUNK_CACHE_BYTES)
+            path = self.root / self.shards[number].file
+            try:
+                f = h5py.File(path, "r", rdcc_nbytes=CHUNK_CACHE_BYTES)
+            except OSError as err:
+                raise DatasetIntegrityError(f"{path}: cannot open the HDF5 shard ({err})") from err
             handles = {f"events/{k}": f[f"events/{k}"] for k in EVENT_FIELDS}
             handles.update({f"gt/{k}": f[f"gt/{k}"] for k in GT_FIELDS})
             self._files[number] = handles
@@ -295,8 +274,11 @@ class SyntheticEventsDataset(WindowDataset):
         h = self._file(number)
         t_end = int(self.index.t_end_us[i])
 
+        path = self.root / shard.file
+
         def read(i0: int, i1: int) -> EventStream:
-            x, y, t, p, label = (h[f"events/{k}"][i0:i1] for k in EVENT_FIELDS)
+            x, y, t, p, label = (_read(h[f"events/{k}"], np.s_[i0:i1], path) for k in EVENT_FIELDS)
+            check_item(path, x, y, t, p, label, shard.width, shard.height, {}, np.zeros(2, bool), i0, g)
             return EventStream(x, y, t, p, shard.width, shard.height, label)
 
         stream = self.training_events(h["events/t"], read, int(shard.event_offset[seq]), s, e, t_end, seed)
@@ -306,11 +288,13 @@ class SyntheticEventsDataset(WindowDataset):
             seed=seed, labels=stream.label, lnes_window_us=self.lnes_window_us,
             t_end_us=t_end, label_rule=self.label_rule,
         )  # fmt: skip
-        present = np.asarray(h["gt/present"][g], dtype=bool)
-        hands = zero_missing_hands(
-            {key: h[f"gt/{key}"][g] for key in ("global_orient", "hand_pose", "betas", "transl", "joints")},
-            present,
-        )
+        present = np.asarray(_read(h["gt/present"], g, path), dtype=bool)
+        raw = {
+            key: _read(h[f"gt/{key}"], g, path)
+            for key in ("global_orient", "hand_pose", "betas", "transl", "joints")
+        }
+        check_item(path, *([np.zeros(0, np.int64)] * 5), shard.width, shard.height, raw, present, s, g)
+        hands = zero_missing_hands(raw, present)
         action_id = int(shard.sequence_action[seq])
         item: dict[str, Any] = {
             "events": torch.from_numpy(events),
