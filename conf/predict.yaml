@@ -17,7 +17,8 @@ window:
   stride_us: 1000          # one output row per stride (1 kHz)
   min_events: 2048         # extend a window backwards to at least this many events (null: off)
   min_valid_events: 256    # fewer events in the (extended) window -> "no data" (valid = false)
-  max_span_us: 50000       # an extended window reaching back further than this -> "no data"
+  max_span_us: 100000      # an extended window reaching back further than this -> "no data"
+  max_event_age_us: 10000  # no event in the last 10 ms before the window's end -> "no data" (a gap)
   batch_size: 64           # windows per network call
 
 presence:                  # hysteresis on sigmoid(presence_logit), per hand

@@ -33,8 +33,11 @@ def test_one_row_per_step_in_order_and_gaps_are_no_data() -> None:
     np.testing.assert_array_equal(out["t_us"], t_end)  # every 1 ms step keeps its row
     assert np.all(np.diff(out["t_us"]) == 1000)
     t_gap_end = int(s.t[np.searchsorted(s.t, 120_000)])
-    gap = (out["t_us"] > 40_000 + 50_000 + 1000) & (out["t_us"] <= t_gap_end)
-    assert gap.sum() > 20 and not out["valid"][gap].any()
+    t_gap_start = int(s.t[np.searchsorted(s.t, 40_000) - 1])
+    in_gap = (out["t_us"] > t_gap_start) & (out["t_us"] <= t_gap_end)
+    gap = in_gap & (out["t_us"] - t_gap_start > 10_000)  # newest event older than max_event_age_us
+    assert gap.sum() > 60 and not out["valid"][gap].any()
+    assert out["valid"][in_gap & ~gap].all()  # short silences are bridged by the backward extension
     assert np.isnan(out["joints"][gap]).all() and not out["present"][gap].any()
     ok = out["valid"]
     assert ok.sum() > 60 and np.isfinite(out["joints"][ok]).all() and out["present"][ok].all()

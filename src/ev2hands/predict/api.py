@@ -254,6 +254,7 @@ def track_recording(
         "min_events": tracker.min_events,
         "min_valid_events": tracker.min_valid_events,
         "max_span_us": tracker.max_span_us,
+        "max_event_age_us": tracker.max_event_age_us,
         "presence": [tracker.presence_off, tracker.presence_on],
         "smoothing": asdict(tracker.smoothing),
         "hands": ["left", "right"],

@@ -40,6 +40,7 @@ def run(cfg: DictConfig) -> Any:
             "min_events": win["min_events"],
             "min_valid_events": win["min_valid_events"],
             "max_span_us": win["max_span_us"],
+            "max_event_age_us": win["max_event_age_us"],
             "batch_size": win["batch_size"],
             "presence_on": c["presence"]["on_threshold"],
             "presence_off": c["presence"]["off_threshold"],

@@ -6,8 +6,9 @@ Stages per batch of windows (timed in :attr:`Tracker.timings`, seconds): ``readi
 ``hand_model`` (meshes from the smoothed parameters, only when asked for) and ``writing`` (the exporters).
 
 Rows: one per window step (every ``stride_us``), none dropped. A window is **valid** when it holds at least
-``min_valid_events`` events and reaches back at most ``max_span_us`` (so a gap in the stream, where the
-Ev2Hands-R rule would reach far into the past, gives "no data"); invalid rows skip the network, have
+``min_valid_events`` events, its newest event is at most ``max_event_age_us`` old and it reaches back at
+most ``max_span_us`` (so a gap in the stream, where the Ev2Hands-R rule would reach far into the past,
+gives "no data"); invalid rows skip the network, have
 ``present = False`` and NaN poses. Per-hand presence uses hysteresis on ``sigmoid(presence_logit)``: a hand
 turns on at ``p >= presence_on``, off at ``p <= presence_off`` (and at every invalid row), else keeps its
 state. Rows of a valid window whose hand is absent hold the network's raw output (mask with ``present``).
@@ -149,7 +150,7 @@ class Tracker:
             see :mod:`ev2hands.predict.camera`).
         window_us, stride_us, min_events: window rule (Ev2Hands-R defaults 2000 µs, 1000 µs, 2048).
         batch_size: windows per network call.
-        min_valid_events, max_span_us: validity rule (module docstring).
+        min_valid_events, max_span_us, max_event_age_us: validity rule (module docstring).
         presence_on, presence_off: hysteresis thresholds on the presence probability.
         smoothing: a :class:`SmoothingConfig` (or its fields as a mapping), default 1€.
         compute_vertices: also return meshes (hand model on the smoothed parameters).
@@ -169,7 +170,8 @@ class Tracker:
         min_events: int | None = 2048,
         batch_size: int = 64,
         min_valid_events: int = 256,
-        max_span_us: int = 50_000,
+        max_span_us: int = 100_000,
+        max_event_age_us: int = 10_000,
         presence_on: float = 0.6,
         presence_off: float = 0.4,
         smoothing: SmoothingConfig | Mapping[str, Any] | None = None,
@@ -204,6 +206,7 @@ class Tracker:
         self.min_events = None if min_events is None else int(min_events)
         self.batch_size = int(batch_size)
         self.min_valid_events, self.max_span_us = int(min_valid_events), int(max_span_us)
+        self.max_event_age_us = int(max_event_age_us)
         self.presence_on, self.presence_off = float(presence_on), float(presence_off)
         if isinstance(smoothing, SmoothingConfig):
             self.smoothing = smoothing
@@ -338,8 +341,15 @@ class Tracker:
         B = len(wb)
         num = (wb.ends - wb.starts).astype(np.int64)
         first_t = wb.t[np.minimum(wb.starts, max(len(wb.t) - 1, 0))] if len(wb.t) else np.zeros(B, np.int64)
-        span = np.where(num > 0, wb.t_end_us - first_t, np.iinfo(np.int64).max)
-        valid = (num >= max(self.min_valid_events, 1)) & (span <= self.max_span_us)
+        last_t = wb.t[np.clip(wb.ends - 1, 0, max(len(wb.t) - 1, 0))] if len(wb.t) else np.zeros(B, np.int64)
+        big = np.iinfo(np.int64).max
+        span = np.where(num > 0, wb.t_end_us - first_t, big)
+        age = np.where(num > 0, wb.t_end_us - last_t, big)
+        valid = (
+            (num >= max(self.min_valid_events, 1))
+            & (span <= self.max_span_us)
+            & (age <= self.max_event_age_us)
+        )
         rows = np.flatnonzero(valid)
         seed = (self.seed * 1_000_003 + wb.first_index // self.batch_size) % (1 << 31)
         self._batch_no += 1
