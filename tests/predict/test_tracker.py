@@ -143,5 +143,7 @@ def test_other_representations_run(name: str) -> None:
 def test_network_of_another_representation_is_refused() -> None:
     with pytest.raises(ValueError, match="another representation"):
         Tracker(FakeNet(in_channels=4), EC)
+    with pytest.raises(ValueError, match="another representation"):
+        Tracker(FakeNet(in_channels=5), {"name": "lnes"})
     with pytest.raises(ValueError, match="representation name"):
         Tracker(FakeNet(), {"name": "voxels"})

@@ -187,9 +187,9 @@ class Tracker:
         if name not in _REPRESENTATIONS:
             raise ValueError(f"representation name must be one of {sorted(_REPRESENTATIONS)}, got {name!r}")
         in_channels = getattr(net, "in_channels", None)
-        if in_channels is not None and name != "lnes" and int(in_channels) != _REPRESENTATIONS[name]:
+        if in_channels is not None and int(in_channels) != _REPRESENTATIONS[name]:
             raise ValueError(
-                f"representation {name!r} gives {_REPRESENTATIONS[name]} channels per point but the network "
+                f"representation {name!r} gives {_REPRESENTATIONS[name]} input channels but the network "
                 f"takes {in_channels}: the checkpoint was trained on another representation"
             )
         if not 0.0 <= presence_off <= presence_on <= 1.0:
