@@ -1,15 +1,16 @@
 """Tracker speed (windows/s, real-time factor, latency, share of each stage) and presence false positives.
 
-Run: ``.venv/bin/python benchmarks/bench_tracker.py [--seconds 0.2] [--sizes small paper] [--batch 64]
+Run: ``.venv/bin/python benchmarks/bench_tracker.py [--seconds 0.2] [--sizes null small paper] [--batch 64]
 [--device cpu]`` and ``... --real [--ckpt CKPT]`` for the presence false-positive rate on the recordings of
 ``../shared/real_events`` (no hands in any of them).
 
 Throughput: a synthetic stream (two moving blobs + background, 3,000 events/ms on 346×260) written as an
 ``.h5`` file is tracked end to end with ``track_recording`` (lazy reading, 2 ms windows every 1 ms with the
 Ev2Hands-R rule, EC of 2048 points, network, 1€ smoothing, hand model for the meshes of every 10th step,
-``predictions.npz`` + CSV + GLB written). Networks are untrained ``Ev2HandsNet`` of each size (speed does not
-depend on the weights). Baseline, same process and stream: the unbatched per-window pipeline
-(``batch_size=1``, what a naive loop over windows does). Latency of a live pipeline = the time to collect a
+``predictions.npz`` + CSV + GLB written). Networks are untrained ``Ev2HandsNet`` of each size (speed does
+not depend on the weights); ``null`` is a constant-output stand-in, i.e. the tracker's own cost. Baseline,
+same process and stream: the unbatched per-window pipeline (``batch_size=1``, what a naive loop over
+windows does). Latency of a live pipeline = the time to collect a
 batch (``(B-1)·stride``) plus the time to process it.
 """
 
@@ -48,6 +49,29 @@ def synthetic_stream(seconds: float, rate_per_ms: int = 3000, seed: int = 0):
     return EventStream.from_arrays(x, y, t, p, width=346, height=260)
 
 
+def null_net():
+    """A stand-in with the network's output contract and ~zero cost: measures the tracker without a net."""
+    import torch
+
+    class NullNet(torch.nn.Module):
+        in_channels = 5
+
+        def forward(self, points: torch.Tensor) -> dict[str, torch.Tensor]:
+            B = points.shape[0]
+            transl = (
+                torch.zeros(B, 2, 3) + torch.tensor([0.0, 0.0, 0.5]) + points[:, :1, :3].mean(1)[:, None] * 0
+            )
+            return {
+                "global_orient": torch.zeros(B, 2, 3), "hand_pose": torch.zeros(B, 2, 6),
+                "betas": torch.zeros(B, 2, 10), "transl": transl, "presence_logit": torch.full((B, 2), 3.0),
+                "joints": transl[:, :, None, :].expand(B, 2, 21, 3).clone(),
+                "vertices": transl[:, :, None, :].expand(B, 2, 778, 3).clone(),
+                "seg_logits": torch.zeros(B, points.shape[1], 4),
+            }  # fmt: skip
+
+    return NullNet()
+
+
 def make_tracker(size: str, batch: int, device: str, seed: int = 0):
     import torch
 
@@ -55,7 +79,7 @@ def make_tracker(size: str, batch: int, device: str, seed: int = 0):
     from ev2hands.predict import Tracker
 
     torch.manual_seed(seed)
-    net = build_network({"name": "ev2hands", "size": size})
+    net = null_net() if size == "null" else build_network({"name": "ev2hands", "size": size})
     rep = {"name": "ec", "num_points": 2048, "counts": "raw"}
     return Tracker(net, rep, batch_size=batch, device=device)
 
@@ -114,7 +138,7 @@ def real_false_positives(ckpt: str | None, device: str, batch: int, out: Path) -
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seconds", type=float, default=0.2, help="recording length (s) per measurement")
-    parser.add_argument("--sizes", nargs="+", default=["small", "paper"])
+    parser.add_argument("--sizes", nargs="+", default=["null", "small", "paper"], help="null: no network")
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument(
         "--baseline-seconds", type=float, default=0.03, help="length for the batch_size=1 run"
