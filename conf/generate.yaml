@@ -27,6 +27,21 @@ compression: gzip
 gt_rate_hz: 1000
 sequence_gap_us: 100000
 
+# Scene variety of real recordings, drawn per procedural sequence (docs/generate.md, synth/motion/variety.py).
+# enabled: null = on, except with sensor=ideal (which then reproduces the earlier output byte for byte).
+variety:
+  enabled: null
+  single_hand_probability: 0.15   # one hand (left/right 50/50) absent for the whole sequence
+  view_probability: 0.35          # non-frontal viewpoint, angles uniform in the ranges (degrees)
+  view_tilt_deg: [-20.0, 50.0]    # about the camera x axis; > 0: looking down, as from above a table
+  view_yaw_deg: [-35.0, 35.0]
+  view_roll_deg: [-20.0, 20.0]
+  distance_scale: [0.9, 1.6]      # pair moved along the viewing ray (> 1: farther, smaller in the image)
+  slow_probability: 0.3           # played at `speed` of the native speed
+  speed: [0.3, 0.8]
+  pause_probability: 0.25         # a smooth stop of `pause_s` seconds at a random time
+  pause_s: [0.05, 0.3]
+
 camera:
   preset: davis346   # davis346 | davis240 | custom
   width: null

@@ -289,6 +289,7 @@ def test_procedural_time_scale_keeps_the_stamped_duration(tmp_path) -> None:
         "shard=0",
         "size.splits.train.duration_s=0.003",
         "motion.actions=[wrist_rotation]",
+        "variety.enabled=false",  # the plain action, rebuilt below
     )
     generate_dataset(cfg)
     spec = plan_dataset(cfg)[0].sequences[0]

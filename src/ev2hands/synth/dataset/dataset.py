@@ -75,6 +75,10 @@ class SequenceSpec:
         motion_ss, sim_ss = np.random.SeedSequence(self.seed_key).spawn(2)
         return motion_ss, sim_ss
 
+    def variety_seed_sequence(self) -> np.random.SeedSequence:
+        """Seed of the per-sequence scene variety (a fourth child: the other draws unchanged)."""
+        return np.random.SeedSequence(self.seed_key).spawn(4)[3]
+
     def sensor_seed_sequence(self) -> np.random.SeedSequence:
         """Seed of the per-sequence sensor randomisation (a third child: motion and scene draws unchanged)."""
         return np.random.SeedSequence(self.seed_key).spawn(3)[2]
@@ -130,6 +134,10 @@ def plan_dataset(cfg: dict[str, Any]) -> list[ShardSpec]:
         from ev2hands.synth.sensor.config import validate_sensor_config
 
         validate_sensor_config(cfg["sensor"])
+    if cfg.get("variety"):
+        from ev2hands.synth.motion.variety import draw_variety
+
+        draw_variety(cfg["variety"], 0)  # checks keys and ranges
     size = cfg["size"]
     seed = int(cfg["seed"])
     actions = _actions(cfg)
@@ -273,7 +281,7 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
 
     subject = make_subject(seq.subject_id, seed=int(cfg["seed"]))
     params = dict((cfg.get("motion", {}).get("params") or {}).get(seq.action) or {})
-    return make_action(
+    motion = make_action(
         seq.action,
         seq.duration_s / time_scale,
         subject,
@@ -283,6 +291,23 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
         time_scale=time_scale,
         **params,
     )
+    if variety_enabled(cfg):
+        from ev2hands.synth.motion.variety import apply_variety
+
+        motion = apply_variety(motion, cfg["variety"], seq.variety_seed_sequence(), models)
+    return motion
+
+
+def variety_enabled(cfg: dict[str, Any]) -> bool:
+    """Whether procedural sequences get the scene variety of ``cfg.variety`` (``enabled: null`` = auto:
+    on, except with ``sensor=ideal``, which reproduces the generator's earlier output)."""
+    variety = cfg.get("variety")
+    if not variety:
+        return False
+    enabled = variety.get("enabled")
+    if enabled is None:
+        return (cfg.get("sensor") or {}).get("name", "ideal") != "ideal"
+    return bool(enabled)
 
 
 def _truncated(motion: Any, duration_s: float) -> Any:
