@@ -217,14 +217,13 @@ def track_recording(
             if len(batch):
                 t_last = int(batch.t_us[-1])
             if video and batch.vertices is not None:
-                for k in batch.points:
-                    if len(points) < max_video_frames:
+                for i in np.flatnonzero(batch.index % keep_every == 0):
+                    k = int(batch.index[i])
+                    if len(kept_vertices) >= max_video_frames:
+                        break
+                    kept_vertices[k] = batch.vertices[i]
+                    if k in batch.points:
                         points[k] = batch.points[k]
-                        kept_vertices[k] = batch.vertices[k - int(batch.index[0])]
-                if not batch.points and len(points) < max_video_frames:
-                    # no kept points (no data / LNES): still show some steps
-                    for i in np.flatnonzero(batch.index % keep_every == 0):
-                        kept_vertices.setdefault(int(batch.index[i]), batch.vertices[i])
             if meshes and batch.vertices is not None:
                 sel = np.flatnonzero((batch.index % max(mesh_every, 1) == 0) & batch.present.any(1))
                 for i in sel:
