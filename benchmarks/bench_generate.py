@@ -69,8 +69,11 @@ def bench_render(frames: int, distractors: bool) -> dict[str, float]:
     }
 
 
-def bench_pipeline(seconds: float) -> dict[str, float]:
-    """simulate_sequence on a palm wave: sub-frames, events, time split between sampling, render and ESIM."""
+def bench_pipeline(seconds: float, sensor: str = "ideal") -> dict[str, float]:
+    """simulate_sequence on a palm wave: sub-frames, events, time split between sampling, render and ESIM.
+
+    ``sensor``: a ``conf/sensor`` preset; its nominal parameters (no per-sequence randomisation) are used.
+    """
     import torch
 
     torch.set_num_threads(1)
@@ -78,13 +81,15 @@ def bench_pipeline(seconds: float) -> dict[str, float]:
     from ev2hands.synth.motion.actions import make_action
     from ev2hands.synth.motion.subjects import make_subjects
     from ev2hands.synth.render.camera import PinholeCamera
+    from ev2hands.synth.sensor.config import load_sensor_preset, nominal_params
 
+    esim = nominal_params(load_sensor_preset(sensor))
     models = load_hand_models(6, False)
     subject = make_subjects("train", 1)[0]
     warm = make_action("palm_wave", 0.01, subject, seed=0, models=models)
-    simulate_sequence(warm, subject, None, PinholeCamera.davis346(), None, 0, models=models)
+    simulate_sequence(warm, subject, None, PinholeCamera.davis346(), esim, 0, models=models)
     motion = make_action("palm_wave", seconds, subject, seed=0, models=models)
-    res = simulate_sequence(motion, subject, None, PinholeCamera.davis346(), None, 0, models=models)
+    res = simulate_sequence(motion, subject, None, PinholeCamera.davis346(), esim, 0, models=models)
     s = res.stats
     return {
         "events": float(res.events.size),
@@ -100,11 +105,13 @@ def bench_pipeline(seconds: float) -> dict[str, float]:
     }
 
 
-def bench_end_to_end(seconds: float) -> dict[str, float]:
-    """2 shards in parallel through the CLI (Hydra multirun, joblib launcher, n_jobs=2)."""
+def bench_end_to_end(seconds: float, sensor: str = "davis346") -> dict[str, float]:
+    """2 shards in parallel through the CLI (Hydra multirun, joblib launcher, n_jobs=2), ``sensor=...``
+    (``ideal`` also turns the scene variety off, i.e. the generator as before the sensor model)."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ds"
         overrides = [
+            f"sensor={sensor}",
             "size=quick",
             "size.sequences_per_shard=4",
             "size.splits.train.num_sequences=8",
@@ -188,7 +195,16 @@ def main() -> None:
                 f"geometry {r['geometry_fps']:.0f} frames/s, {int(r['faces'])} faces",
             )
         )
-    p = bench_pipeline(args.seconds)
+    p_davis = bench_pipeline(args.seconds, "davis346")
+    p = bench_pipeline(args.seconds, "ideal")
+    rows.append(
+        (
+            "pipeline: palm_wave end to end, sensor=davis346 nominal (1 core)",
+            f"{p_davis['sim_s_per_wall_s']:.3f} sim s / wall s",
+            f"{p_davis['events']:.0f} events; esim {p_davis['esim_s']:.2f} s vs {p['esim_s']:.2f} s ideal; "
+            f"wall ratio to sensor=ideal {p['wall_s'] / p_davis['wall_s']:.2f}",
+        )
+    )
     rows.append(
         (
             "pipeline: ESIM inside simulate_sequence (1 core)",
@@ -207,14 +223,17 @@ def main() -> None:
         )
     )
     if not args.skip_e2e:
-        e = bench_end_to_end(args.seconds)
-        rows.append(
-            (
-                "CLI: 2 shards in parallel (joblib, 2 cores), 8 sequences of 8 actions",
-                f"{e['sim_s_per_wall_s']:.3f} sim s / wall s",
-                f"{e['events']:.0f} events in {e['wall_s']:.1f} s wall = {e['events_per_s']:.0f} events/s",
+        base = bench_end_to_end(args.seconds, "ideal")
+        e = bench_end_to_end(args.seconds, "davis346")
+        for name, r in (("ideal", base), ("davis346", e)):
+            rows.append(
+                (
+                    f"CLI: 2 shards in parallel (joblib, 2 cores), 8 sequences of 8 actions, sensor={name}",
+                    f"{r['sim_s_per_wall_s']:.3f} sim s / wall s",
+                    f"{r['events']:.0f} events in {r['wall_s']:.1f} s wall = {r['events_per_s']:.0f} events/s; "
+                    f"ratio to sensor=ideal {r['sim_s_per_wall_s'] / base['sim_s_per_wall_s']:.2f}",
+                )
             )
-        )
         rows.append(
             (
                 "projected paper size (3.12e8 events) on 2 cores",

@@ -7,8 +7,8 @@ threshold_neg: 0.25        # OFF contrast threshold (log units)
 threshold_sigma: 0.03      # per-pixel threshold mismatch σ (log units, fixed pattern)
 refractory_us: 1000        # dead time after an event (µs); real p1 same-pixel interval 1.2-2.2 ms
 refractory_noise: true     # the dead time also follows noise events
-shot_noise_hz: 0.1         # background activity per pixel (Hz), ON/OFF 50/50
-leak_hz: 0.05              # leak events per pixel (Hz), ON
+shot_noise_hz: 0.03        # background activity per pixel (Hz), ON/OFF 50/50
+leak_hz: 0.015             # leak events per pixel (Hz), ON
 hot_pixel_fraction: 1.0e-4 # share of hot pixels (real: 8 of 89,960 ≈ 0.9e-4)
 hot_pixel_rate_hz: 40.0    # median hot-pixel rate (Hz); rates log-uniform in [1/3, 3]× (real median 42 Hz)
 cutoff_hz: 300.0           # photoreceptor bandwidth at full intensity (Hz)
@@ -22,10 +22,10 @@ randomize:                 # per sequence; rates log-uniform, the rest uniform
   asymmetry: [0.8, 1.25]   # C+/C-
   threshold_sigma: [0.01, 0.05]
   refractory_us: [600, 2000]
-  shot_noise_hz: [0.03, 0.3]
-  leak_hz: [0.01, 0.15]
-  hot_pixel_fraction: [3.0e-5, 3.0e-4]
-  hot_pixel_rate_hz: [15.0, 100.0]
+  shot_noise_hz: [0.01, 0.1]
+  leak_hz: [0.005, 0.05]
+  hot_pixel_fraction: [5.0e-5, 2.5e-4]
+  hot_pixel_rate_hz: [20.0, 60.0]
   cutoff_hz: [100.0, 1000.0]
   flicker_probability: 0.15
   flicker_hz: [100.0, 120.0]
