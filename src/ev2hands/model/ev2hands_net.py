@@ -110,7 +110,7 @@ class HandRegressor(nn.Module):
         self, xyz: Tensor, feats: Tensor, new_xyz: Tensor, groups: list[Tensor], fused: bool = False
     ) -> Tensor:
         h = self.sa(xyz, feats, new_xyz, groups, fused=fused)
-        return self.head(self.sa_all(new_xyz, h, fused=fused))
+        return self.head(self.sa_all(new_xyz, h, fused=fused), fused=fused)
 
 
 def _spec_with_overrides(size: str, overrides: dict[str, Any]) -> NetSpec:
@@ -279,12 +279,12 @@ class Ev2HandsNet(HandRegressionNet):
         l2 = self.fp3(l2_xyz, l2_xyz[:, :1], l2, l3, fused=fused)
         l1 = self.fp2(l1_xyz, l2_xyz, l1, l2, fused=fused)
         feats = self.fp1(xyz, l1_xyz, None, l1, fused=fused)  # (B, N, F)
-        seg_logits = self.seg_head(feats)
+        seg_logits = self.seg_head(feats, fused=fused)
         reg_xyz = c0[:, : reg_s.npoint]
         raws = []
         for hand in range(2):
             if self.query is not None and self.attention is not None:
-                hand_feats, _ = self.attention(self.query[hand](feats), seg_logits, feats)
+                hand_feats, _ = self.attention(self.query[hand](feats, fused=fused), seg_logits, feats)
             else:
                 hand_feats = feats
             raws.append(self.regressors[hand](xyz, hand_feats, reg_xyz, g_reg, fused=fused))

@@ -3,7 +3,7 @@
 :class:`HandRegressionNet` is the base of :class:`~ev2hands.model.Ev2HandsNet` and
 :class:`~ev2hands.model.LNESNet`. Per hand the regressor predicts ``raw (B, 2, D)`` laid out as
 ``[rotation (3 axis-angle | 6 continuous 6D), hand_pose (P PCA coefficients), betas (10),
-transl (3, metres), presence logit (1, if enabled)]``.
+transl (3, decimetres: ``transl = 0.1 · raw`` metres), presence logit (1, if enabled)]``.
 
 **Output prior.** :meth:`HandRegressionNet.set_output_prior` stores per-hand mean parameters as persistent
 buffers (they are part of the checkpoint); ``hand_pose``, ``betas`` and ``transl`` are ``raw + prior``, the
@@ -33,6 +33,9 @@ __all__ = ["ROTATIONS", "HandRegressionNet", "matrix_to_rot6d", "rot6d_to_matrix
 
 ROTATIONS = ("axis_angle", "rot6d")
 NUM_BETAS = 10
+#: The raw translation output is in decimetres (``transl = 0.1 · raw + prior`` metres): one unit of every raw
+#: output then moves the joints by a comparable few centimetres, which balances the optimiser's steps.
+TRANSL_SCALE = 0.1
 
 
 def rot6d_to_matrix(x: Tensor) -> Tensor:
@@ -137,7 +140,7 @@ class HandRegressionNet(nn.Module):
             o += self.num_pca_comps
             betas = raw[..., o : o + NUM_BETAS] + self.prior_betas
             o += NUM_BETAS
-            transl = raw[..., o : o + 3] + self.prior_transl
+            transl = raw[..., o : o + 3] * TRANSL_SCALE + self.prior_transl
             out: dict[str, Tensor] = {}
             if self.rotation == "axis_angle":
                 global_orient = rot + self.prior_global_orient

@@ -124,12 +124,33 @@ class MLPHead(nn.Module):
     def last(self) -> nn.Linear:
         return self.layers[-1].linear
 
-    def forward(self, x: Tensor) -> Tensor:
+    def forward(self, x: Tensor, fused: bool = False) -> Tensor:
+        """Rows ``(..., c_in)`` → ``(..., c_out)``; ``fused`` (eval, no autograd): every BN folded into the
+        next linear layer (a BN after a ReLU is an affine map of the next layer's input)."""
         shape = x.shape
         x = x.reshape(-1, shape[-1])
+        if not fused:
+            for layer in self.layers[:-1]:
+                x = self.dropout(layer(x))
+            return self.layers[-1](x).view(*shape[:-1], -1)
+        scale: Tensor | None = None
+        shift: Tensor | None = None
         for layer in self.layers[:-1]:
-            x = self.dropout(layer(x))
-        return self.layers[-1](x).view(*shape[:-1], -1)
+            w, b = layer.linear.weight, layer.linear.bias
+            if scale is not None and shift is not None:
+                w, b = w * scale, b + w @ shift
+            x = torch.addmm(b, x, w.t()).relu_()
+            scale, shift = _bn_affine(layer.bn) if layer.bn is not None else (None, None)
+        w, b = self.layers[-1].folded()
+        if scale is not None and shift is not None:
+            w, b = w * scale, b + w @ shift
+        return torch.addmm(b, x, w.t()).view(*shape[:-1], -1)
+
+
+def _bn_affine(bn: nn.BatchNorm1d) -> tuple[Tensor, Tensor]:
+    """Eval BN as ``y = scale · x + shift``."""
+    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    return scale, bn.bias - bn.running_mean * scale
 
 
 class SetAbstraction(nn.Module):
@@ -179,14 +200,23 @@ def _grouped_mlp(
     batch, num, chans = feats.shape
     rows, nsample = idx.shape[1], idx.shape[2]
     first = mlp.layers[0]
+    c1 = first.linear.out_features
+    flat_idx = (idx + torch.arange(batch, device=idx.device).view(-1, 1, 1) * num).view(batch * rows, nsample)
+    if not fused and chans + 3 <= c1:
+        # Narrow input (SA1 on the events, the regressors on 4-d attention features): gathering the raw
+        # inputs is cheaper for autograd (no wide scatter-add of gradients back to the points).
+        raw = torch.cat([feats, xyz.to(feats.dtype)], dim=-1).reshape(batch * num, chans + 3)
+        g = raw.index_select(0, flat_idx.reshape(-1)).view(batch * rows, nsample, chans + 3)
+        rel = g[..., chans:] - new_xyz.reshape(batch * rows, 1, 3).to(g.dtype)
+        h = first(torch.cat([g[..., :chans], rel], dim=-1).view(-1, chans + 3))
+        h = mlp(h, start=1)
+        return h.view(batch, rows, nsample, -1).amax(dim=2)
     w, b = first.folded() if fused else (first.linear.weight, first.linear.bias)
     with _fp32(feats.device):
         w = w.float()
         w_x = w[:, chans:]
         per_point = F.linear(feats.float(), w[:, :chans]) + F.linear(xyz.float(), w_x)  # (B, N, C1)
         per_centroid = F.linear(new_xyz.float(), w_x) - b.float()  # (B, S, C1)
-    c1 = per_point.shape[-1]
-    flat_idx = (idx + torch.arange(batch, device=idx.device).view(-1, 1, 1) * num).view(batch * rows, nsample)
     point_rows = per_point.view(batch * num, c1)
     centroid_rows = per_centroid.view(batch * rows, c1)
     if not fused:

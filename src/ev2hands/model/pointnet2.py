@@ -38,8 +38,8 @@ __all__ = [
     "three_nn",
 ]
 
-#: Elements of one distance block in the ball query (≈ 4 MiB of float32: stays in cache).
-BLOCK_ELEMENTS = 1 << 20
+#: Elements of one distance block in the ball query and 3-NN (1 MiB of float32: stays in cache).
+BLOCK_ELEMENTS = 1 << 18
 
 
 def _check_xyz(name: str, xyz: Tensor) -> None:
@@ -183,21 +183,24 @@ def three_nn(xyz1: Tensor, xyz2: Tensor) -> tuple[Tensor, Tensor]:
     """The 3 nearest points of ``xyz2 (B, S, 3)`` for each point of ``xyz1 (B, N, 3)``.
 
     Returns squared distances and indices ``(B, N, k)``, ``k = min(3, S)``, nearest first (ties: lowest
-    index first), by ``k`` first-occurrence ``argmin`` passes.
+    index first), by ``k`` first-occurrence ``argmin`` passes over cache-sized distance blocks.
     """
     _check_xyz("xyz1", xyz1)
     _check_xyz("xyz2", xyz2)
-    d = square_distance(xyz1.detach(), xyz2.detach())
+    batch, num, _ = xyz1.shape
     k = min(3, xyz2.shape[1])
-    idx = []
-    dist = []
-    for i in range(k):
-        j = d.argmin(dim=-1, keepdim=True)
-        dist.append(d.gather(-1, j))
-        idx.append(j)
-        if i < k - 1:
-            d.scatter_(-1, j, float("inf"))
-    return torch.cat(dist, -1), torch.cat(idx, -1)
+    dist = torch.empty(batch, num, k, dtype=xyz1.dtype, device=xyz1.device)
+    idx = torch.empty(batch, num, k, dtype=torch.long, device=xyz1.device)
+    a, b = xyz1.detach(), xyz2.detach()
+    for b0, b1, s0, s1 in _blocks(batch, num, xyz2.shape[1]):
+        d = square_distance(a[b0:b1, s0:s1], b[b0:b1])
+        for i in range(k):
+            j = d.argmin(dim=-1, keepdim=True)
+            dist[b0:b1, s0:s1, i : i + 1] = d.gather(-1, j)
+            idx[b0:b1, s0:s1, i : i + 1] = j
+            if i < k - 1:
+                d.scatter_(-1, j, float("inf"))
+    return dist, idx
 
 
 def interpolation_weights(dist: Tensor) -> Tensor:
