@@ -70,9 +70,9 @@ def test_layout_and_record(tmp_path) -> None:
     rng = np.random.default_rng(0)
     final = tmp_path / "train-00000.h5"
     w = _write(final, rng)
-    assert tmp_shard_path(final).exists() and not final.exists()
+    assert w.tmp_path.exists() and w.tmp_path.name.startswith(".train-00000.h5.") and not final.exists()
     rec = w.finish()
-    assert final.exists() and not tmp_shard_path(final).exists()
+    assert final.exists() and not w.tmp_path.exists()
     assert read_shard_record(final) == json.loads(shard_record_path(final).read_text())
     assert rec["sha256"] == file_sha256(final)
     assert rec["num_events"] == 200 and rec["num_gt"] == 22 and rec["num_sequences"] == 2

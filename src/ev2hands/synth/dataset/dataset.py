@@ -15,6 +15,7 @@ Everything here takes a plain mapping (the resolved Hydra config as a dict), so 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import logging
@@ -27,11 +28,15 @@ from typing import Any
 import numpy as np
 
 from ev2hands.synth.dataset.manifest import (
+    DIR_LOCK_NAME,
+    MANIFEST_NAME,
     DatasetStateError,
+    file_lock,
     file_sha256,
     read_shard_record,
+    shard_lock_path,
     shard_record_path,
-    tmp_shard_path,
+    stale_files,
     write_manifest,
 )
 
@@ -366,10 +371,9 @@ def prepare_output_dir(
     pending = []
     for shard in todo:
         final = out / shard.name
-        tmp = tmp_shard_path(final)
-        if tmp.exists():
-            log.warning("deleting half-written shard %s (it will be regenerated)", tmp)
-            tmp.unlink()
+        for stale in stale_files(final):  # safe: the caller holds this shard's lock
+            log.warning("deleting %s left by a killed run (an unfinished shard is regenerated)", stale)
+            stale.unlink(missing_ok=True)
         if not final.exists():
             pending.append(shard)
             continue
@@ -522,7 +526,35 @@ def write_dataset_manifest(
 
 
 def generate_dataset(cfg: dict[str, Any]) -> dict[str, Any]:
-    """Run the configured stage (all | shards | manifest | plan); returns a summary dict."""
+    """Run the configured stage (all | shards | manifest | plan); returns a summary dict.
+
+    The run holds the output directory's locks (``synth.dataset.manifest``): a full run (``shard=None``)
+    or a manifest stage locks ``DIR/.generate.lock`` exclusively, a ``shard=<i>`` job shares it and locks
+    ``.<shard>.lock``; a second run on the same directory fails at once with a ``DatasetStateError`` naming
+    the lock instead of deleting or renaming the first run's files. Stale temporary files of a killed run
+    are removed under the lock.
+    """
+    stage = str(cfg.get("stage", "all"))
+    out = Path(str(cfg["output_dir"])).expanduser()
+    if stage not in ("all", "shards", "manifest") or (stage == "manifest" and not out.is_dir()):
+        return _generate_dataset(cfg)
+    shard_sel = cfg.get("shard") if stage != "manifest" else None
+    names = [s.name for s in plan_dataset(cfg)]  # a bad config fails before anything is created
+    if shard_sel is not None and 0 <= int(shard_sel) < len(names):
+        names = [names[int(shard_sel)]]
+    out.mkdir(parents=True, exist_ok=True)
+    with contextlib.ExitStack() as locks:
+        locks.enter_context(file_lock(out / DIR_LOCK_NAME, shared=shard_sel is not None))
+        if shard_sel is None:
+            for stale in out.glob(f".{MANIFEST_NAME}.*.part"):
+                stale.unlink(missing_ok=True)
+        if stage != "manifest":
+            for name in names:
+                locks.enter_context(file_lock(shard_lock_path(out / name), what=f"shard {name}"))
+        return _generate_dataset(cfg)
+
+
+def _generate_dataset(cfg: dict[str, Any]) -> dict[str, Any]:
     stage = str(cfg.get("stage", "all"))
     if stage not in ("all", "shards", "manifest", "plan"):
         raise ValueError(f"stage must be all, shards, manifest or plan, got {stage!r}")

@@ -4,6 +4,11 @@ Layout and keys are fixed by docs/architecture.md ("Synthetic dataset layout"). 
 hidden sidecar record ``DIR/.<shard>.json`` (written atomically *before* the shard is renamed into place), so
 parallel shard jobs never touch ``manifest.json``; one final merge step (:func:`write_manifest`) assembles it
 under an exclusive lock file.
+
+Concurrency: locks are advisory ``flock`` s (released by the kernel when a process dies): a full run holds
+``DIR/.generate.lock`` exclusively, a ``shard=<i>`` job holds it shared plus ``.<shard>.lock`` exclusively,
+so two runs can never write one shard; temporary files have unique names (pid + random) and stale ones
+(:func:`stale_files`) are only deleted under the shard's lock.
 """
 
 from __future__ import annotations
@@ -12,23 +17,28 @@ import contextlib
 import hashlib
 import json
 import os
+import secrets
 from collections.abc import Iterable, Iterator
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 __all__ = [
+    "DIR_LOCK_NAME",
     "FORMAT_NAME",
     "FORMAT_VERSION",
     "MANIFEST_NAME",
     "DatasetStateError",
     "atomic_write_text",
     "exclusive_lock",
+    "file_lock",
     "file_sha256",
     "read_manifest",
     "read_shard_record",
+    "shard_lock_path",
     "shard_record_path",
     "software_versions",
+    "stale_files",
     "tmp_shard_path",
     "write_manifest",
     "write_shard_record",
@@ -52,39 +62,98 @@ def file_sha256(path: str | Path, block_size: int = 1 << 22) -> str:
     return digest.hexdigest()
 
 
+def _unique_token() -> str:
+    return f"{os.getpid()}-{secrets.token_hex(4)}"
+
+
 def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary sibling and ``os.replace`` (never half a file)."""
+    """Write ``text`` to ``path`` via a uniquely named temporary sibling (``.<name>.<pid>-<rand>.part``) and
+    ``os.replace`` (never half a file). A write error (full disk) removes the temporary file and raises
+    ``OSError`` naming ``path``."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    tmp = path.with_name(f".{path.name}.{_unique_token()}.part")
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise OSError(exc.errno, f"{path}: cannot write the file ({exc.strerror or exc})") from exc
+
+
+def _lock_holder(path: Path) -> str:
+    with contextlib.suppress(OSError, ValueError):
+        pid = path.read_text().strip()
+        if pid:
+            return f" (held by pid {pid})"
+    return ""
+
+
+@contextlib.contextmanager
+def file_lock(
+    path: str | Path, *, shared: bool = False, what: str = "this output directory"
+) -> Iterator[None]:
+    """Hold an advisory ``flock`` on ``path`` for the block (exclusive, or ``shared``), without waiting.
+
+    The kernel releases it when the process dies, so a killed run never leaves a stale lock. A lock held by
+    another process raises :class:`DatasetStateError` naming the lock file (and the holder's pid).
+    """
+    import fcntl
+
+    path = Path(path)
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
+        except BlockingIOError as exc:
+            raise DatasetStateError(
+                f"{path} is locked{_lock_holder(path)}: another process is writing {what}; wait for it "
+                "to finish (a run that died releases its lock by itself)"
+            ) from exc
+        if not shared:
+            with contextlib.suppress(OSError):
+                os.ftruncate(fd, 0)
+                os.write(fd, str(os.getpid()).encode())
+        yield
+    finally:
+        os.close(fd)
 
 
 @contextlib.contextmanager
 def exclusive_lock(path: str | Path) -> Iterator[None]:
-    """Create ``path`` with O_EXCL for the duration of the block; a second holder gets a clear error."""
-    path = Path(path)
-    try:
-        fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-    except FileExistsError as exc:
-        raise DatasetStateError(
-            f"{path} exists: another process is writing the manifest (delete the file if that process died)"
-        ) from exc
-    try:
-        os.write(fd, str(os.getpid()).encode())
-        os.close(fd)
+    """Exclusive :func:`file_lock` on ``path`` (used around the manifest merge)."""
+    with file_lock(path, what="the manifest"):
         yield
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            path.unlink()
 
 
-def tmp_shard_path(final: Path) -> Path:
-    """Temporary name ``.<name>.tmp`` a shard is written under until it is complete."""
+#: Lock file of a whole output directory: a full run holds it exclusively, shard jobs shared.
+DIR_LOCK_NAME = ".generate.lock"
+
+
+def shard_lock_path(final: Path) -> Path:
+    """Lock file ``.<name>.lock`` a run holds while it owns shard ``final``."""
+    return final.with_name(f".{final.name}.lock")
+
+
+def tmp_shard_path(final: Path, unique: bool = False) -> Path:
+    """Temporary name a shard is written under until it is complete: ``.<name>.<pid>-<rand>.tmp`` with
+    ``unique=True`` (what the writer uses, so two runs never share one), else the legacy ``.<name>.tmp``."""
+    if unique:
+        return final.with_name(f".{final.name}.{_unique_token()}.tmp")
     return final.with_name(f".{final.name}.tmp")
+
+
+def stale_files(final: Path) -> list[Path]:
+    """Temporary files of shard ``final`` left by a killed run: shard ``.tmp`` files and record ``.part``
+    files. Only delete them while holding the shard's lock (then no live run can own them)."""
+    import glob
+
+    folder, name = final.parent, glob.escape(final.name)
+    found = list(folder.glob(f".{name}.*tmp")) + list(folder.glob(f".{name}.json.*.part"))
+    return sorted(set(found))
 
 
 def shard_record_path(final: Path) -> Path:
@@ -154,7 +223,15 @@ def write_manifest(
             key: rec[key]
             for key in ("file", "split", "num_events", "num_gt", "duration_us", "num_sequences", "sha256")
         }
-        for key in ("num_events_by_label", "actions", "subjects", "wall_s", "sensor"):
+        for key in (
+            "num_events_by_label",
+            "actions",
+            "subjects",
+            "wall_s",
+            "sensor",
+            "size_bytes",
+            "summary",
+        ):
             if key in rec:
                 entry[key] = rec[key]
         shard_entries.append(entry)

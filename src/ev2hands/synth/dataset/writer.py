@@ -1,13 +1,23 @@
 """HDF5 shard writer in exactly the layout of docs/architecture.md ("Synthetic dataset layout").
 
 A shard holds several sequences one after another on one time axis (``t`` non-decreasing for events and
-strictly increasing for GT, ``gap_us`` between sequences). It is written under ``.<name>.tmp`` and only
-renamed to ``<name>`` by :meth:`ShardWriter.finish` after its sha256 and sidecar record exist, so a killed
-job never leaves a file that looks finished.
+strictly increasing for GT, ``gap_us`` between sequences). It is written under a unique temporary name
+``.<name>.<pid>-<rand>.tmp`` and only renamed to ``<name>`` by :meth:`ShardWriter.finish` after it was
+re-opened and checked, and its sha256 (computed from the very file that is renamed, checked by inode after
+the rename), content summary and sidecar record exist, so a killed job never leaves a file that looks
+finished and two jobs never write one temporary file.
+
+Write errors (a full disk, a file-size limit) do not reach HDF5: the file is written through
+:class:`_GuardedFile`, which records the first ``OSError`` and drops later writes so the library can still
+close cleanly (HDF5 itself crashes with a segfault at exit after a failed write). The writer raises that
+error as an ``OSError`` naming the shard, deletes its temporary file and leaves the directory resumable.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import io
 import os
 from pathlib import Path
 from typing import Any
@@ -15,14 +25,86 @@ from typing import Any
 import h5py
 import numpy as np
 
+from ev2hands.synth.dataset.integrity import content_summary
 from ev2hands.synth.dataset.manifest import (
     FORMAT_VERSION,
-    file_sha256,
     tmp_shard_path,
     write_shard_record,
 )
 
 __all__ = ["EVENT_DTYPES", "GT_FIELDS", "ShardWriter"]
+
+
+class _GuardedFile(io.RawIOBase):
+    """Binary file for h5py's ``fileobj`` driver that keeps the first write error in ``error`` and then
+    accepts (drops) further writes, so HDF5 never sees a failed write. Bytes written are identical to
+    h5py's own file driver."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        self.path = path
+        self._fh = open(path, "w+b", buffering=0)  # unbuffered: every error surfaces in write()
+        self.error: OSError | None = None
+
+    def readable(self) -> bool:
+        return True
+
+    def writable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def seek(self, pos: int, whence: int = 0) -> int:
+        return self._fh.seek(pos, whence)
+
+    def tell(self) -> int:
+        return self._fh.tell()
+
+    def readinto(self, buffer: Any) -> int:
+        return self._fh.readinto(buffer)
+
+    def write(self, data: Any) -> int:
+        view = memoryview(data).cast("B")
+        if self.error is None:
+            try:
+                done = 0
+                while done < len(view):  # raw writes may be partial
+                    written = self._fh.write(view[done:])
+                    if not written:
+                        raise OSError(errno.ENOSPC, "no bytes written")
+                    done += written
+            except OSError as exc:
+                self.error = exc
+        return len(view)
+
+    def truncate(self, size: int | None = None) -> int:
+        if self.error is None:
+            try:
+                return self._fh.truncate(size)
+            except OSError as exc:
+                self.error = exc
+        return self.tell() if size is None else size
+
+    def flush(self) -> None:
+        if self.error is None and not self._fh.closed:
+            try:
+                self._fh.flush()
+            except OSError as exc:
+                self.error = exc
+
+    def close(self) -> None:
+        if not self._fh.closed:
+            self.flush()
+            try:
+                if self.error is None:
+                    os.fsync(self._fh.fileno())
+            except OSError as exc:
+                self.error = exc
+            finally:
+                self._fh.close()
+        super().close()
+
 
 EVENT_DTYPES = {"x": np.uint16, "y": np.uint16, "t": np.int64, "p": np.int8, "label": np.uint8}
 #: GT dataset name → (dtype, trailing shape given the number of PCA components P).
@@ -68,12 +150,18 @@ class ShardWriter:
         if compression not in ("gzip", "lzf"):
             raise ValueError(f"compression must be 'gzip' or 'lzf', got {compression!r}")
         self.final_path = Path(final_path)
-        self.tmp_path = tmp_shard_path(self.final_path)
+        self.tmp_path = tmp_shard_path(self.final_path, unique=True)
         self.gap_us = int(gap_us)
         self._comp: dict[str, Any] = {"compression": compression}
         if compression == "gzip":
             self._comp["compression_opts"] = 4
-        self._file = h5py.File(self.tmp_path, "w", track_order=True)
+        try:
+            self._io = _GuardedFile(self.tmp_path)
+        except OSError as exc:
+            raise OSError(
+                exc.errno, f"{self.final_path}: cannot create the shard file ({exc.strerror})"
+            ) from exc
+        self._file = h5py.File(self._io, "w", track_order=True)
         f = self._file
         f.attrs["split"] = split
         f.attrs["seed"] = int(seed)
@@ -136,6 +224,18 @@ class ShardWriter:
         ds.resize(start + n, axis=0)
         ds[start : start + n] = values
 
+    def _check_io(self) -> None:
+        """Raise the first write error (full disk, size limit) as an ``OSError`` naming the shard."""
+        error = self._io.error
+        if error is not None:
+            self.abort()
+            raise OSError(
+                error.errno,
+                f"{self.final_path}: cannot write the shard ({error.strerror or error}; disk full or "
+                "file-size limit?); its temporary file was removed and the output directory stays "
+                "resumable: free space and rerun the same command",
+            ) from error
+
     def begin_sequence(
         self, *, action: int, subject: int, duration_us: int, seed: int, sensor: dict[str, Any] | None = None
     ) -> int:
@@ -174,6 +274,7 @@ class ShardWriter:
         label = events["label"].astype(np.uint8)
         self._append(f["events/label"], label)
         self._label_counts += np.bincount(label, minlength=_NUM_LABELS)[:_NUM_LABELS]
+        self._check_io()
 
     def add_gt(self, t_us: np.ndarray, fields: dict[str, np.ndarray]) -> None:
         """Append sequence-local GT samples ``t_us (T,)`` with arrays named as in :data:`GT_FIELDS`."""
@@ -234,8 +335,12 @@ class ShardWriter:
         num_gt = int(f["gt/t"].shape[0])
         split = str(f.attrs["split"])
         f.close()
-        with open(self.tmp_path, "rb+") as fh:
-            os.fsync(fh.fileno())
+        self._io.close()
+        self._check_io()
+        summary = self._open_check(num_events, num_gt)
+        with open(self.tmp_path, "rb") as fh:  # checksum of the very file that is renamed (same inode)
+            stat = os.fstat(fh.fileno())
+            sha256 = _sha256_of(fh)
         record = {
             "file": self.final_path.name,
             "split": split,
@@ -245,20 +350,42 @@ class ShardWriter:
             "num_sequences": len(self._seq_meta["action"]),
             "num_events_by_label": [int(c) for c in self._label_counts],
             "sensor": self._sensor,
-            "sha256": file_sha256(self.tmp_path),
+            "sha256": sha256,
+            "size_bytes": int(stat.st_size),
+            "summary": summary,
         }
         if record_extra:
             record.update(record_extra)
         write_shard_record(self.final_path, record)
         os.replace(self.tmp_path, self.final_path)
+        moved = os.stat(self.final_path)
+        if (moved.st_ino, moved.st_dev, moved.st_size) != (stat.st_ino, stat.st_dev, stat.st_size):
+            raise RuntimeError(
+                f"{self.final_path}: the file renamed into place is not the one that was checksummed "
+                "(another process wrote the same shard?); delete it and rerun"
+            )
         return record
+
+    def _open_check(self, num_events: int, num_gt: int) -> dict[str, Any]:
+        """Re-open the closed temporary file, check its counts and return its content summary."""
+        try:
+            with h5py.File(self.tmp_path, "r") as f:
+                if len(f["events/t"]) != num_events or len(f["gt/t"]) != num_gt:
+                    raise OSError(f"counts {len(f['events/t'])}/{len(f['gt/t'])} != {num_events}/{num_gt}")
+                return content_summary(f)
+        except (OSError, KeyError, RuntimeError) as exc:
+            raise OSError(
+                f"{self.final_path}: the written shard cannot be read back ({exc}); not recorded, rerun"
+            ) from exc
 
     def abort(self) -> None:
         """Close and delete the temporary file (used on errors)."""
         try:
-            self._file.close()
+            with contextlib.suppress(OSError, RuntimeError, ValueError):
+                self._file.close()
+            self._io.close()
         finally:
-            if self.tmp_path.exists():
+            with contextlib.suppress(FileNotFoundError):
                 self.tmp_path.unlink()
 
     def __enter__(self) -> ShardWriter:
@@ -267,3 +394,12 @@ class ShardWriter:
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
         if exc_type is not None:
             self.abort()
+
+
+def _sha256_of(fh: Any, block_size: int = 1 << 22) -> str:
+    import hashlib
+
+    digest = hashlib.sha256()
+    for block in iter(lambda: fh.read(block_size), b""):
+        digest.update(block)
+    return digest.hexdigest()
