@@ -11,7 +11,43 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main"]
+__all__ = ["check_shard", "main"]
+
+
+def check_shard(path: Path) -> Path:
+    """``path`` if it is an ev2hands synthetic shard; else ``ValueError``/``FileNotFoundError`` saying what
+    it is instead (a dataset folder, its manifest, another file)."""
+    import json
+
+    import h5py
+
+    def shards_of(manifest: Path) -> list[str]:
+        try:
+            splits = json.loads(manifest.read_text()).get("splits", {})
+            return [name for files in splits.values() for name in files][:3]
+        except (OSError, ValueError, AttributeError, TypeError):
+            return []
+
+    if path.is_dir():
+        hint = shards_of(path / "manifest.json")
+        example = path / (hint[0] if hint else "train-00000.h5")
+        raise ValueError(f"{path}: is a dataset folder, not a shard; pass one of its shards, e.g. {example}")
+    if path.name == "manifest.json" or path.suffix.lower() == ".json":
+        hint = shards_of(path)
+        listed = f" (it lists {', '.join(hint)}, ...)" if hint else ""
+        raise ValueError(
+            f"{path}: is a dataset manifest (JSON), not a shard; pass a shard file from its folder{listed}"
+        )
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such shard file")
+    try:
+        with h5py.File(path, "r") as f:
+            missing = [name for name in ("events/t", "gt/t", "sequences/event_offset") if name not in f]
+    except OSError as exc:
+        raise ValueError(f"{path}: not an HDF5 shard ({exc})") from exc
+    if missing:
+        raise ValueError(f"{path}: not an ev2hands synthetic shard (missing {missing})")
+    return path
 
 
 def main(argv: list[str] | None = None) -> Path:
@@ -34,6 +70,7 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--window-ms", type=float, default=5.0, help="event window ending at --time")
     parser.add_argument("--frames", type=int, default=12, help="number of GIF frames")
     args = parser.parse_args(argv)
+    check_shard(args.shard)
     out = args.out or args.shard.with_suffix(".preview.png")
     if out.suffix.lower() == ".gif":
         duration = shard_timeline(args.shard, args.sequence)
@@ -52,4 +89,7 @@ def main(argv: list[str] | None = None) -> Path:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except (ValueError, OSError) as error:
+        raise SystemExit(f"error: {error}") from None
