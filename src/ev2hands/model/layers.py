@@ -197,49 +197,62 @@ class SetAbstraction(nn.Module):
 def _grouped_mlp(
     mlp: SharedMLP, xyz: Tensor, feats: Tensor, new_xyz: Tensor, idx: Tensor, fused: bool
 ) -> Tensor:
+    """One scale: group ``[feats, xyz − centroid]`` at ``idx (B,S,K)``, MLP, max over K → ``(B,S,C')``.
+
+    Narrow inputs (``C + 3 ≤`` the first width: SA1 on events, the regressors on 4-d attention features)
+    gather the raw inputs (less memory traffic, and no wide scatter-add of gradients); wide ones (SA2) use
+    the per-point first layer (see the module docstring).
+    """
     batch, num, chans = feats.shape
     rows, nsample = idx.shape[1], idx.shape[2]
     first = mlp.layers[0]
     c1 = first.linear.out_features
+    narrow = chans + 3 <= c1
     flat_idx = (idx + torch.arange(batch, device=idx.device).view(-1, 1, 1) * num).view(batch * rows, nsample)
-    if not fused and chans + 3 <= c1:
-        # Narrow input (SA1 on the events, the regressors on 4-d attention features): gathering the raw
-        # inputs is cheaper for autograd (no wide scatter-add of gradients back to the points).
+    if narrow:
         raw = torch.cat([feats, xyz.to(feats.dtype)], dim=-1).reshape(batch * num, chans + 3)
-        g = raw.index_select(0, flat_idx.reshape(-1)).view(batch * rows, nsample, chans + 3)
-        rel = g[..., chans:] - new_xyz.reshape(batch * rows, 1, 3).to(g.dtype)
-        h = first(torch.cat([g[..., :chans], rel], dim=-1).view(-1, chans + 3))
-        h = mlp(h, start=1)
-        return h.view(batch, rows, nsample, -1).amax(dim=2)
-    w, b = first.folded() if fused else (first.linear.weight, first.linear.bias)
-    with _fp32(feats.device):
-        w = w.float()
-        w_x = w[:, chans:]
-        per_point = F.linear(feats.float(), w[:, :chans]) + F.linear(xyz.float(), w_x)  # (B, N, C1)
-        per_centroid = F.linear(new_xyz.float(), w_x) - b.float()  # (B, S, C1)
-    point_rows = per_point.view(batch * num, c1)
-    centroid_rows = per_centroid.view(batch * rows, c1)
+        centroids = new_xyz.reshape(batch * rows, 1, 3).to(raw.dtype)
+    else:
+        w, b = first.folded() if fused else (first.linear.weight, first.linear.bias)
+        with _fp32(feats.device):
+            w = w.float()
+            w_x = w[:, chans:]
+            per_point = F.linear(feats.float(), w[:, :chans]) + F.linear(xyz.float(), w_x)  # (B, N, C1)
+            per_centroid = F.linear(new_xyz.float(), w_x) - b.float()  # (B, S, C1)
+        point_rows = per_point.view(batch * num, c1)
+        centroid_rows = per_centroid.view(batch * rows, c1)
+
     if not fused:
-        h = point_rows.index_select(0, flat_idx.reshape(-1)).view(batch * rows, nsample, c1)
-        h = (h - centroid_rows[:, None, :]).view(-1, c1)
-        if first.bn is not None:
-            h = first.bn(h)
-        h = F.relu(h)
+        if narrow:
+            g = raw.index_select(0, flat_idx.reshape(-1)).view(batch * rows, nsample, chans + 3)
+            rel = g[..., chans:] - centroids
+            h = first(torch.cat([g[..., :chans], rel], dim=-1).view(-1, chans + 3))
+        else:
+            h = point_rows.index_select(0, flat_idx.reshape(-1)).view(batch * rows, nsample, c1)
+            h = (h - centroid_rows[:, None, :]).view(-1, c1)
+            if first.bn is not None:
+                h = first.bn(h)
+            h = F.relu(h)
         h = mlp(h, start=1)
         return h.view(batch, rows, nsample, -1).amax(dim=2)
 
-    last = mlp.layers[-1]
-    w_last, b_last = last.folded()
+    w1, b1 = first.folded()
+    w_last, b_last = mlp.layers[-1].folded()
     hidden = [layer.folded() for layer in mlp.layers[1:-1]]
     out = torch.empty(batch * rows, mlp.out_channels, dtype=torch.float32, device=feats.device)
     step = max(1, GROUP_BLOCK_ROWS // nsample)
     single = len(mlp.layers) == 1
     for s0 in range(0, batch * rows, step):
         s1 = min(s0 + step, batch * rows)
-        g = point_rows.index_select(0, flat_idx[s0:s1].reshape(-1)).view(s1 - s0, nsample, c1)
-        g.sub_(centroid_rows[s0:s1, None, :])
+        if narrow:
+            g = raw.index_select(0, flat_idx[s0:s1].reshape(-1)).view(s1 - s0, nsample, chans + 3)
+            g[..., chans:] -= centroids[s0:s1]
+            g = torch.addmm(b1, g.view(-1, chans + 3), w1.t()).view(s1 - s0, nsample, c1)
+        else:
+            g = point_rows.index_select(0, flat_idx[s0:s1].reshape(-1)).view(s1 - s0, nsample, c1)
+            g.sub_(centroid_rows[s0:s1, None, :])
         if single:  # the first layer is also the last: max before ReLU
-            out[s0:s1] = g.amax(dim=1).relu_()
+            out[s0:s1] = g.amax(dim=1).float().relu_()
             continue
         h = g.relu_().view(-1, c1)
         for wh, bh in hidden:
