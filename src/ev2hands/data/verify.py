@@ -453,11 +453,20 @@ def check_item(
     start: int,
     row: int,
 ) -> None:
-    """Checks of one item's raw window (events from index ``start``) and target (GT ``row``); cheap."""
-    _check_values(path, x, y, p, label, width, height, offset=start)
-    if len(t) > 1 and np.any(np.diff(t) < 0):
-        raise DatasetIntegrityError(f"{path}: field 'events/t' steps backwards within events {start}..")
-    present = np.asarray(present, dtype=bool)[None]
-    for field in GT_FLOAT_FIELDS:
-        if field in gt:
-            _check_gt(path, field, np.asarray(gt[field])[None], present, offset=row)
+    """Checks of one item's raw window (events from index ``start``) and target (GT ``row``); a few
+    reductions on the fast path, the slow locating pass only when something is wrong."""
+    if len(x):
+        ok = (
+            int(x.max()) < width and int(y.max()) < height and int(label.max()) <= MAX_LABEL
+            and int(x.min()) >= 0 and int(y.min()) >= 0 and int(label.min()) >= 0
+            and int(p.min()) >= -1 and int(p.max()) <= 1 and not np.any(p == 0)
+        )  # fmt: skip
+        if not ok:
+            _check_values(path, x, y, p, label, width, height, offset=start)
+        if len(t) > 1 and np.any(t[1:] < t[:-1]):
+            raise DatasetIntegrityError(f"{path}: field 'events/t' steps backwards within events {start}..")
+    present = np.asarray(present, dtype=bool)
+    if gt and present.any():
+        for field in GT_FLOAT_FIELDS:
+            if field in gt and not np.isfinite(np.asarray(gt[field])[present]).all():
+                _check_gt(path, field, np.asarray(gt[field])[None], present[None], offset=row)
