@@ -84,6 +84,15 @@ def _best_of(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
     return best
 
 
+def _davis346_nominal() -> dict:
+    """The davis346 preset's nominal simulator parameters (no per-sequence draws, no flicker)."""
+    from ev2hands.synth.sensor.config import load_sensor_preset, nominal_params
+
+    params = nominal_params(load_sensor_preset("davis346"))
+    params["flicker_depth"] = 0.0
+    return params
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--frames", type=int, default=200)
@@ -110,6 +119,12 @@ def main() -> None:
             threshold_sigma=0.03,
             shot_noise_hz=1.0,
             leak_hz=0.1,
+        ),
+        "  + full DVS model (davis346 nominal, labels)": lambda: simulate_events(
+            video, t_us, labels=labels, **_davis346_nominal()
+        ),
+        "  + the same with 100 Hz flicker (m = 0.05)": lambda: simulate_events(
+            video, t_us, labels=labels, **dict(_davis346_nominal(), flicker_hz=100.0, flicker_depth=0.05)
         ),
         "baseline: plain numba ESIM loop": lambda: plain_numba_esim(video, t_us, threshold),
     }

@@ -4,7 +4,7 @@ Everything here works on whole frames or whole event arrays (numba kernels, nump
 Python. Order inside :class:`~ev2hands.synth.sensor.esim.EventSimulator.step_many`:
 
 1. **Light flicker** (``flicker_hz`` > 0, mains 100/120 Hz): the scene's log intensity gains
-   ``log(1 + m·sin(2π f t + φ))`` (``m = flicker_depth``); frame pairs further apart than 1/16 period are
+   ``log(1 + m·sin(2π f t + φ))`` (``m = flicker_depth``); frame pairs further apart than 1/12 period are
    subdivided by linear interpolation of the log frames before the gain, so the flicker is resolved without
    rendering more sub-frames (:func:`flicker_upsample`).
 2. **Photoreceptor low-pass** (``cutoff_hz`` > 0): a first-order filter on log intensity whose 3 dB
@@ -35,8 +35,8 @@ __all__ = [
     "refractory_filter",
 ]
 
-FLICKER_STEPS_PER_PERIOD = 16
-"""Frame pairs are subdivided to at most 1/16 of the flicker period (µs rounding aside)."""
+FLICKER_STEPS_PER_PERIOD = 12
+"""Frame pairs are subdivided to at most 1/12 of the flicker period (µs rounding aside)."""
 
 _NO_EVENT = np.iinfo(np.int64).min
 LOWPASS_SNAP = 1e-3
@@ -61,7 +61,7 @@ def flicker_upsample(
     depth: float,
     phase: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Subdivide frame pairs to ≤ 1/16 flicker period and add the flicker gain to every frame.
+    """Subdivide frame pairs to ≤ 1/12 flicker period and add the flicker gain to every frame.
 
     Args:
         prev_raw: ``(N,)`` the last raw (flicker-free) log frame, at ``t_prev`` µs.
