@@ -256,3 +256,22 @@ def test_lazy_skip_empty_equals_the_exhaustive_definition(window_us, stride_us):
     assert [(w.index, w.t_end_us) for w in streamed] == got
     for w, (_, _, s, e) in zip(streamed, expected, strict=True):
         np.testing.assert_array_equal(w.events.t, t[s:e])
+
+
+def test_hdf5_event_file_with_a_corrupt_chunk_names_the_file(tmp_path):
+    import h5py
+
+    path = tmp_path / "rec.h5"
+    n = 5000
+    stream = EventStream.from_arrays(
+        np.arange(n) % 300, np.arange(n) % 200, np.arange(n) * 10, np.ones(n), 346, 260
+    )
+    write_events(path, stream)
+    with h5py.File(path, "r") as f:
+        offset = f["events/x"].id.get_chunk_info(0).byte_offset
+    data = bytearray(path.read_bytes())
+    for k in range(16):  # scramble the compressed chunk's first bytes
+        data[offset + 8 + k] ^= 0x5A
+    path.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match=r"rec.h5: cannot read events 0\.\.5000"):
+        read_events(path)
