@@ -17,6 +17,5 @@ weights:
   regularizer: 1.0
   presence: 1.0
 seg_class_weights: [1.0, 30.0, 30.0, 10.0]
-penetration_sigma: 0.005
 reg_pose: 0.025
 reg_shape: 25.0

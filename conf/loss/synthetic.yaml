@@ -1,9 +1,10 @@
 # Loss set on synthetic data (paper Sec. 3.4, ev2hands.losses.LossSet, docs/losses_metrics.md). The paper's
-# weights; a weight of 0 skips the term entirely. Joint terms are on millimetres (as the official code).
+# weights; a weight of 0 skips the term entirely. Joint terms are on millimetres (as the official
+# code); the intersection term keeps LossSet's defaults (sigma 0.5, exponent 8: the official magnitude).
 mode: synthetic
 weights:
-  joints: 0.01            # λjoints, absolute 3D joints (L1, mm)
-  joints_rel: 0.01        # λjoints, root-relative 3D joints (L1, mm)
+  joints: 0.01            # λjoints, absolute 3D joints (per-joint Euclidean distance, mm)
+  joints_rel: 0.01        # λjoints, root-relative 3D joints (per-joint Euclidean distance, mm)
   joints_2d: 0.0
   mano_orient: 10.0       # λMANO: ℓ2 on R
   mano_pose: 10.0         # ℓ2 on θ (PCA)
@@ -17,6 +18,5 @@ weights:
   regularizer: 1.0        # L_reg (λθ = 0.025, λβ = 25 inside)
   presence: 1.0           # per-hand presence BCE (beyond the paper)
 seg_class_weights: [1.0, 30.0, 30.0, 10.0]
-penetration_sigma: 0.005  # metres
 reg_pose: 0.025
 reg_shape: 25.0

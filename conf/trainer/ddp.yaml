@@ -4,7 +4,7 @@ defaults:
   - default
 accelerator: gpu
 devices: -1
-num_nodes: 1
 strategy: ddp
 precision: bf16-mixed
+num_nodes: 1
 sync_batchnorm: true

@@ -85,7 +85,7 @@ def _net_state(path: Path) -> dict[str, torch.Tensor]:
 def test_resume_gives_the_weights_of_an_uninterrupted_run(compose_train, train_dataset, tmp_path) -> None:
     common = [f"data.root={train_dataset}", "trainer.limit_train_batches=3", "trainer.max_steps=-1",
               "test=false", "trainer.val_check_interval=null", "trainer.check_val_every_n_epoch=1",
-              "trainer.limit_val_batches=1"]  # fmt: skip
+              "trainer.limit_val_batches=1", "model.scheduler.name=none"]  # fmt: skip
     train(compose_train(*common, "trainer.max_epochs=2", output=tmp_path / "full"))
     train(compose_train(*common, "trainer.max_epochs=1", output=tmp_path / "half"))
     half = tmp_path / "half" / "checkpoints" / "last.ckpt"
@@ -94,7 +94,7 @@ def test_resume_gives_the_weights_of_an_uninterrupted_run(compose_train, train_d
     resumed = _net_state(tmp_path / "resumed" / "checkpoints" / "last.ckpt")
     assert full.keys() == resumed.keys()
     for key in full:
-        torch.testing.assert_close(resumed[key], full[key], rtol=0, atol=1e-6, msg=key)
+        assert torch.allclose(resumed[key], full[key], rtol=0, atol=1e-6), key
     first = _net_state(half)
     assert any(not torch.equal(first[k], full[k]) for k in full if full[k].is_floating_point())
 

@@ -171,6 +171,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
                 module.net.set_output_prior(**prior.network_prior())
         callbacks = _instantiate_dict(cfg.get("callbacks"), "callbacks")
         loggers = _instantiate_dict(cfg.get("logger"), "logger")
+        if not loggers:  # a learning-rate monitor needs a logger (logger=none)
+            callbacks = [c for c in callbacks if type(c).__name__ != "LearningRateMonitor"]
         trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
         _write_json(output_dir / "run_info.json", _run_info(cfg, output_dir, prior, module))
         if cfg.get("train", True):
