@@ -176,7 +176,7 @@ def main() -> int:
         write_events(path, synthetic_stream(args.seconds))
         base_path = tmp / "baseline.h5"
         write_events(base_path, synthetic_stream(args.baseline_seconds))
-        make_tracker("small", 4, args.device)  # warm-up: numba kernels, torch init
+        throughput("null", base_path, 4, args.device, tmp / "warmup")  # numba kernels, hand model, torch init
         for size in args.sizes:
             t0 = time.perf_counter()
             r = throughput(size, path, args.batch, args.device, tmp / f"out_{size}")

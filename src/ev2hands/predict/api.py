@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from dataclasses import asdict, dataclass, field
@@ -166,7 +167,8 @@ def track_recording(
     keep_every = 0
     if video:
         keep_every = max(1, round(playback_rate * 1e6 / video_fps / stride_us))
-    need_vertices = bool(meshes or video)
+    # meshes only for the steps that are exported or drawn (hand model cost)
+    need_vertices = math.gcd(max(mesh_every, 1) if meshes else 0, keep_every if video else 0)
     if tracker is None:
         if ckpt_path is None:
             raise ValueError("track_recording needs ckpt_path (a trained checkpoint) or a tracker")
@@ -174,7 +176,9 @@ def track_recording(
             ckpt_path, compute_vertices=need_vertices, keep_points_every=keep_every, **opts
         )
     else:
-        tracker.compute_vertices = tracker.compute_vertices or need_vertices
+        if need_vertices:
+            old = tracker.compute_vertices
+            tracker.compute_vertices = math.gcd(old, need_vertices) if old else need_vertices
         tracker.keep_points_every = keep_every or tracker.keep_points_every
     train_cam = training_camera_spec(tracker.training_camera)
 

@@ -153,7 +153,8 @@ class Tracker:
         min_valid_events, max_span_us, max_event_age_us: validity rule (module docstring).
         presence_on, presence_off: hysteresis thresholds on the presence probability.
         smoothing: a :class:`SmoothingConfig` (or its fields as a mapping), default 1€.
-        compute_vertices: also return meshes (hand model on the smoothed parameters).
+        compute_vertices: also return meshes (hand model on the smoothed parameters): ``True`` for every
+            step, an int ``n`` for every n-th step (window index), the other rows NaN.
         keep_points_every: keep every n-th step's segmented points (0 = none), for the video.
         device: torch device; seed: resampling seed (window ``k`` is resampled with the seed of batch
             ``k // batch_size``, so results do not depend on how the source is chunked).
@@ -175,7 +176,7 @@ class Tracker:
         presence_on: float = 0.6,
         presence_off: float = 0.4,
         smoothing: SmoothingConfig | Mapping[str, Any] | None = None,
-        compute_vertices: bool = False,
+        compute_vertices: bool | int = False,
         keep_points_every: int = 0,
         device: str = "cpu",
         seed: int = 0,
@@ -212,7 +213,7 @@ class Tracker:
             self.smoothing = smoothing
         else:
             self.smoothing = SmoothingConfig(**dict(smoothing or {}))
-        self.compute_vertices = bool(compute_vertices)
+        self.compute_vertices = int(compute_vertices)
         self.keep_points_every = int(keep_points_every)
         self.seed = int(seed)
         self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
@@ -411,7 +412,13 @@ class Tracker:
             if self.smoothing.method == "none" and "vertices" in outs:
                 vertices = full("vertices", outs["vertices"].shape[-2:])
             else:
-                vertices = self._vertices(params)
+                sel = np.flatnonzero((wb.first_index + np.arange(B)) % self.compute_vertices == 0)
+                vertices = np.full((B, 2, 778, 3), np.nan, np.float32)
+                if len(sel):
+                    part = self._vertices({k: v[sel] for k, v in params.items()})
+                    if part.shape[2] != vertices.shape[2]:
+                        vertices = np.full((B, 2, *part.shape[2:]), np.nan, np.float32)
+                    vertices[sel] = part
             self.timings["hand_model"] += time.perf_counter() - t0
 
         points: dict[int, np.ndarray] = {}
