@@ -173,3 +173,25 @@ def test_pose_smoother_restarts_an_absent_hand() -> None:
     assert np.all(out["joints"][1] == 1.0)  # restarted: its first sample passes through
     with pytest.raises(ValueError, match=r"smoothing\.method"):
         SmoothingConfig(method="median")
+
+
+@pytest.mark.parametrize("method", ["one_euro", "kalman"])
+def test_smooth_batch_equals_step_by_step(method: str) -> None:
+    rng = np.random.default_rng(7)
+    B = 40
+    values = {
+        "joints": rng.normal(size=(B, 2, 21, 3)),
+        "global_orient": rng.normal(size=(B, 2, 3)),
+        "hand_pose": rng.normal(size=(B, 2, 6)),
+        "transl": rng.normal(size=(B, 2, 3)),
+    }
+    active = rng.random((B, 2)) < 0.8
+    values["joints"][~active] = np.nan
+    t = np.arange(B) * 1e-3
+    a, b = PoseSmoother(SmoothingConfig(method=method)), PoseSmoother(SmoothingConfig(method=method))
+    steps = [a({k: v[i] for k, v in values.items()}, t[i], active[i]) for i in range(B)]
+    first = b.smooth_batch({k: v[:25] for k, v in values.items()}, t[:25], active[:25])
+    second = b.smooth_batch({k: v[25:] for k, v in values.items()}, t[25:], active[25:])
+    for key in values:
+        got = np.concatenate([first[key], second[key]])
+        np.testing.assert_allclose(got, np.stack([s[key] for s in steps]), rtol=1e-9, atol=1e-12, err_msg=key)

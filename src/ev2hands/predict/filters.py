@@ -367,3 +367,47 @@ class PoseSmoother:
             hand_active = active.reshape((2,) + (1,) * (raw.ndim - 1))
             out[key] = np.where(hand_active, arr, raw).astype(np.asarray(values[key]).dtype, copy=False)
         return out
+
+    def smooth_batch(
+        self, values: Mapping[str, np.ndarray], t_s: np.ndarray, active: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """Smooth ``B`` consecutive steps: arrays with a leading step axis ``(B, 2, ...)``, ``t_s (B,)``,
+        ``active (B, 2)``; the same result as calling the smoother step by step (tested), with the rotation
+        conversions and packing vectorised over the batch."""
+        if self.config.method == "none":
+            return {k: np.asarray(v) for k, v in values.items()}
+        B = len(t_s)
+        if B == 0:
+            return {k: np.asarray(v) for k, v in values.items()}
+        if self._layout is None:
+            self._build({k: np.asarray(v)[0] for k, v in values.items()})
+        assert self._layout is not None and self._filter is not None and self._hand_of is not None
+        active = np.asarray(active, bool)
+        parts = []
+        for key, shape, _, _ in self._layout:
+            arr = np.asarray(values[key], np.float64)
+            if key == "global_orient":
+                arr = axis_angle_to_rot6d(np.nan_to_num(arr))
+            if arr.shape[1:] != shape:
+                raise ValueError(
+                    f"PoseSmoother: {key!r} has shape {arr.shape[1:]} per step, expected {shape}"
+                )
+            parts.append(arr.reshape(B, -1))
+        flat = np.concatenate(parts, axis=1)
+        inactive = ~active[:, self._hand_of]  # (B, D)
+        flat = np.where(inactive | ~np.isfinite(flat), self._neutral, flat)
+        out_flat = np.empty_like(flat)
+        f = self._filter
+        for i in range(B):
+            f.reset(inactive[i])
+            out_flat[i] = f(flat[i], float(t_s[i]))
+            f.reset(inactive[i])
+        out: dict[str, np.ndarray] = {}
+        for key, shape, offset, size in self._layout:
+            arr = out_flat[:, offset : offset + size].reshape(B, *shape)
+            if key == "global_orient":
+                arr = rot6d_to_axis_angle(arr)
+            raw = np.asarray(values[key])
+            hand_active = active.reshape((B, 2) + (1,) * (raw.ndim - 2))
+            out[key] = np.where(hand_active, arr, raw).astype(raw.dtype, copy=False)
+        return out

@@ -16,6 +16,7 @@ state. Rows of a valid window whose hand is absent hold the network's raw output
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -37,6 +38,14 @@ __all__ = ["STAGES", "TrackBatch", "TrackResult", "Tracker", "training_camera_sp
 STAGES = ("reading", "windowing", "event_cloud", "network", "hand_model", "filter", "writing")
 _PARAM_KEYS = ("global_orient", "hand_pose", "betas", "transl")
 _REPRESENTATIONS = {"ec": 5, "raw": 4, "lnes": 2}
+
+
+@functools.lru_cache(maxsize=8)
+def _hand_model(side: str, num_pca_comps: int) -> Any:
+    """The hand model of ``ev2hands.hands`` (default model path), loaded once per process."""
+    from ev2hands.hands import load_hand_model
+
+    return load_hand_model(side, num_pca_comps=num_pca_comps)
 
 
 def training_camera_spec(camera: Mapping[str, Any] | CameraSpec | None) -> CameraSpec:
@@ -398,12 +407,7 @@ class Tracker:
         present = self._hysteresis(prob, valid)
         active = present & valid[:, None]
         if self.smoothing.method != "none":
-            for i in range(B):
-                sm = self._smoother(
-                    {k: v[i] for k, v in params.items()}, float(wb.t_end_us[i]) * 1e-6, active[i]
-                )
-                for k, v in sm.items():
-                    params[k][i] = v
+            params = self._smoother.smooth_batch(params, wb.t_end_us * 1e-6, active)
         self.timings["filter"] += time.perf_counter() - t0
 
         vertices = None
@@ -473,11 +477,9 @@ class Tracker:
         """Meshes ``(B,2,V,3)`` from the (smoothed) MANO parameters through ``ev2hands.hands``."""
         import torch
 
-        from ev2hands.hands import load_hand_model
-
         P = params["hand_pose"].shape[-1]
         if self._hand_models is None or self._hand_models[0].num_pca_comps != P:
-            self._hand_models = [load_hand_model(side, num_pca_comps=P) for side in ("left", "right")]
+            self._hand_models = [_hand_model(side, P) for side in ("left", "right")]
         out = []
         with torch.inference_mode():
             for h, model in enumerate(self._hand_models):
