@@ -144,6 +144,7 @@ def main() -> int:
         "--baseline-seconds", type=float, default=0.03, help="length for the batch_size=1 run"
     )
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     parser.add_argument(
         "--real", action="store_true", help="presence false positives on ../shared/real_events"
     )
@@ -151,6 +152,8 @@ def main() -> int:
     args = parser.parse_args()
     import torch
 
+    if args.threads:
+        torch.set_num_threads(args.threads)
     print(f"CPU: {cpu_model()}, {os.cpu_count()} cores, torch threads {torch.get_num_threads()}")
     if args.device.startswith("cuda"):
         print(f"GPU: {torch.cuda.get_device_name(0)}")
