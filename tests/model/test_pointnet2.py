@@ -121,3 +121,26 @@ def test_three_nn_ties_lowest_index_first() -> None:
     assert idx.tolist() == [[[0, 1, 2]]]
     _, ref = reference_three_nn(xyz1, xyz2)
     assert torch.equal(idx, ref)
+
+
+def test_ball_query_sync_free_variant_equals(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The scatter variant used on CUDA (no host sync) gives the same indices (run here on CPU)."""
+    xyz = _cloud(2, 600, seed=6)
+    centroids = index_points(xyz, farthest_point_sample(xyz, 150))
+    monkeypatch.setattr(pointnet2, "_sync_free", lambda device: True)
+    for radius, nsample in [(0.1, 16), (0.4, 64), (0.9, 128)]:
+        got = ball_query(radius, nsample, xyz, centroids)
+        assert torch.equal(got, reference_ball_query(radius, nsample, xyz, centroids))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_ops_cuda_match_cpu() -> None:
+    xyz = _cloud(3, 1024, seed=7)
+    fps = farthest_point_sample(xyz, 256)
+    assert torch.equal(farthest_point_sample(xyz.cuda(), 256).cpu(), fps)
+    centroids = index_points(xyz, fps)
+    for radius, nsample in [(0.1, 32), (0.4, 128)]:
+        assert torch.equal(
+            ball_query(radius, nsample, xyz.cuda(), centroids.cuda()).cpu(),
+            ball_query(radius, nsample, xyz, centroids),
+        )

@@ -32,8 +32,10 @@ from ev2hands.model.pointnet2 import index_points, interpolation_weights, three_
 
 __all__ = ["FeaturePropagation", "MLPHead", "PointwiseLayer", "SetAbstraction", "SharedMLP"]
 
-#: Rows (centroids × neighbours) of one block of the fused grouped MLP (≈ 1–4 MiB per activation).
+#: Rows (centroids × neighbours) of one block of the fused grouped MLP on CPU (≈ 1–8 MiB per activation);
+#: on CUDA ``CUDA_GROUP_BLOCK_ROWS`` (fewer kernel launches).
 GROUP_BLOCK_ROWS = 8192
+CUDA_GROUP_BLOCK_ROWS = 1 << 21
 
 
 def _fp32(device: torch.device) -> torch.autocast:
@@ -240,7 +242,8 @@ def _grouped_mlp(
     w_last, b_last = mlp.layers[-1].folded()
     hidden = [layer.folded() for layer in mlp.layers[1:-1]]
     out = torch.empty(batch * rows, mlp.out_channels, dtype=torch.float32, device=feats.device)
-    step = max(1, GROUP_BLOCK_ROWS // nsample)
+    block_rows = CUDA_GROUP_BLOCK_ROWS if feats.device.type == "cuda" else GROUP_BLOCK_ROWS
+    step = max(1, block_rows // nsample)
     single = len(mlp.layers) == 1
     for s0 in range(0, batch * rows, step):
         s1 = min(s0 + step, batch * rows)

@@ -38,8 +38,10 @@ __all__ = [
     "three_nn",
 ]
 
-#: Elements of one distance block in the ball query and 3-NN (1 MiB of float32: stays in cache).
+#: Elements of one distance block in the ball query and 3-NN on CPU (1 MiB of float32: stays in cache).
 BLOCK_ELEMENTS = 1 << 18
+#: The same on CUDA, where fewer, larger kernels are what counts.
+CUDA_BLOCK_ELEMENTS = 1 << 26
 
 
 def _check_xyz(name: str, xyz: Tensor) -> None:
@@ -108,14 +110,20 @@ def index_points(points: Tensor, idx: Tensor) -> Tensor:
     return points.reshape(-1, points.shape[-1]).index_select(0, flat.reshape(-1)).view(*idx.shape, -1)
 
 
-def _blocks(batch: int, rows: int, cols: int) -> list[tuple[int, int, int, int]]:
+def _blocks(batch: int, rows: int, cols: int, device: torch.device) -> list[tuple[int, int, int, int]]:
     """(b0, b1, s0, s1) blocks of a (batch, rows, cols) matrix with about BLOCK_ELEMENTS entries each."""
+    size = CUDA_BLOCK_ELEMENTS if device.type == "cuda" else BLOCK_ELEMENTS
     per_sample = rows * cols
-    if per_sample <= BLOCK_ELEMENTS:
-        step = max(1, BLOCK_ELEMENTS // max(per_sample, 1))
+    if per_sample <= size:
+        step = max(1, size // max(per_sample, 1))
         return [(b, min(b + step, batch), 0, rows) for b in range(0, batch, step)]
-    step = max(1, BLOCK_ELEMENTS // max(cols, 1))
+    step = max(1, size // max(cols, 1))
     return [(b, b + 1, s, min(s + step, rows)) for b in range(batch) for s in range(0, rows, step)]
+
+
+def _sync_free(device: torch.device) -> bool:
+    """Whether the ball query avoids ``nonzero`` (a host sync on CUDA) and scatters instead."""
+    return device.type == "cuda"
 
 
 def _ball_block(d: Tensor, radius: float, nsample: int, out: Tensor) -> None:
@@ -123,6 +131,15 @@ def _ball_block(d: Tensor, radius: float, nsample: int, out: Tensor) -> None:
     num = d.shape[-1]
     mask = d <= radius * radius
     rank = torch.cumsum(mask, dim=-1, dtype=torch.int16 if num < 32767 else torch.int32)
+    count = rank[..., -1:].long()
+    arange = torch.arange(nsample, device=d.device)
+    if _sync_free(d.device):  # no host sync: scatter every point, the out-of-ball ones into a spare slot
+        slot = torch.where(mask & (rank <= nsample), rank.long() - 1, nsample)
+        dense = torch.zeros(*out.shape[:-1], nsample + 1, dtype=torch.long, device=d.device)
+        dense.scatter_(-1, slot, torch.arange(num, device=d.device).expand_as(slot))
+        dense = dense[..., :nsample]
+        out.copy_(torch.where(arange < count, dense, dense[..., :1]))
+        return
     keep = mask.logical_and_(rank <= nsample).view(-1)
     flat = keep.nonzero().squeeze(1)  # flat (row·N + n), rows and n ascending
     row = torch.div(flat, num, rounding_mode="floor")
@@ -130,10 +147,7 @@ def _ball_block(d: Tensor, radius: float, nsample: int, out: Tensor) -> None:
     dense = torch.zeros(out.numel(), dtype=torch.long, device=d.device)
     dense[row * nsample + slot] = flat - row * num
     dense = dense.view(out.shape)
-    count = rank[..., -1:].long()
-    first = dense[..., :1]
-    arange = torch.arange(nsample, device=d.device)
-    out.copy_(torch.where(arange < count, dense, first))
+    out.copy_(torch.where(arange < count, dense, dense[..., :1]))
 
 
 def ball_query_multi(xyz: Tensor, new_xyz: Tensor, specs: Sequence[tuple[int, float, int]]) -> list[Tensor]:
@@ -162,7 +176,7 @@ def ball_query_multi(xyz: Tensor, new_xyz: Tensor, specs: Sequence[tuple[int, fl
     }
     max_rows = max(rows for rows, _ in merged.values())
     xyz_d, new_d = xyz.detach(), new_xyz.detach()
-    for b0, b1, s0, s1 in _blocks(batch, max_rows, num):
+    for b0, b1, s0, s1 in _blocks(batch, max_rows, num, xyz.device):
         d = square_distance(new_d[b0:b1, s0:s1], xyz_d[b0:b1])
         for r, (rows, k) in merged.items():
             if s0 < rows:
@@ -192,7 +206,7 @@ def three_nn(xyz1: Tensor, xyz2: Tensor) -> tuple[Tensor, Tensor]:
     dist = torch.empty(batch, num, k, dtype=xyz1.dtype, device=xyz1.device)
     idx = torch.empty(batch, num, k, dtype=torch.long, device=xyz1.device)
     a, b = xyz1.detach(), xyz2.detach()
-    for b0, b1, s0, s1 in _blocks(batch, num, xyz2.shape[1]):
+    for b0, b1, s0, s1 in _blocks(batch, num, xyz2.shape[1], xyz1.device):
         d = square_distance(a[b0:b1, s0:s1], b[b0:b1])
         for i in range(k):
             j = d.argmin(dim=-1, keepdim=True)
