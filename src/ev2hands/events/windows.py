@@ -371,8 +371,16 @@ def iter_windows(
         )
     from .readers import iter_event_chunks
 
-    chunks = iter_event_chunks(Path(stream_or_path), chunk_events=chunk_events, **read_options)
-    yield from _windows_streamed(chunks, window_us, stride_us, min_events, count, count_stride, skip_empty)
+    path = Path(stream_or_path)
+    chunks = iter_event_chunks(path, chunk_events=chunk_events, **read_options)
+    try:
+        yield from _windows_streamed(
+            chunks, window_us, stride_us, min_events, count, count_stride, skip_empty
+        )
+    except ValueError as err:
+        if str(path) in str(err):
+            raise
+        raise ValueError(f"{path}: {err}") from err
 
 
 def iter_windows_from_chunks(
