@@ -9,6 +9,7 @@ input: ???
 ckpt_path: ???
 output_dir: predict_output
 device: cpu
+threads: null             # torch CPU threads (null: torch's default); 1 is much faster on a busy machine
 seed: 0
 progress: true
 

@@ -17,6 +17,10 @@ def run(cfg: DictConfig) -> Any:
     from .api import track_recording
 
     c: dict[str, Any] = OmegaConf.to_container(cfg, resolve=True)  # type: ignore[assignment]
+    if c.get("threads"):
+        import torch
+
+        torch.set_num_threads(int(c["threads"]))
     win, out = c["window"], c["outputs"]
     camera = {k: v for k, v in (c.get("camera") or {}).items() if k != "name" and v is not None}
     result = track_recording(
