@@ -191,3 +191,17 @@ def test_bursts_and_long_gaps(tmp_path) -> None:
     burst_row = np.flatnonzero(pred["t_us"] == 1_032_000 - (1_032_000 - pred["t_us"][0]) % 1000)
     assert pred["valid"][burst_row].all() and pred["num_events"].max() > 100_000
     assert all(k in pred for k in NPZ_KEYS)
+
+
+def test_mp4_without_ffmpeg_falls_back_to_gif(tmp_path) -> None:
+    from ev2hands.predict.video import video_backends, write_video
+
+    frames = [np.full((20, 30, 3), k * 40, np.uint8) for k in range(4)]
+    if video_backends()["mp4"]:
+        assert write_video(tmp_path / "v.mp4", frames).suffix == ".mp4"
+    else:
+        with pytest.warns(UserWarning, match="ffmpeg"):
+            out = write_video(tmp_path / "v.mp4", frames)
+        assert out.suffix == ".gif" and out.stat().st_size > 100
+    with pytest.raises(ValueError, match="no frames"):
+        write_video(tmp_path / "e.gif", [])
