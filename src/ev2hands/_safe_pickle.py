@@ -45,7 +45,10 @@ def _numpy_core(module: str, name: str) -> Callable[[], Any]:
     def resolve() -> Any:
         import importlib
 
-        core = importlib.import_module(f"numpy._core.{module}")
+        try:
+            core = importlib.import_module(f"numpy._core.{module}")
+        except ImportError:  # numpy < 2
+            core = importlib.import_module(f"numpy.core.{module}")
         return getattr(core, name)
 
     return resolve
