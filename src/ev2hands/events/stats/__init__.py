@@ -65,7 +65,7 @@ STAT_DOC: dict[str, tuple[str, str]] = {
     "isolated_fraction": ("isolated events (none within ±1 px, ±5 ms)", "{:.3f}"),
     "isolated_rate_hz_per_pixel": ("isolated-event rate per pixel (Hz)", "{:.3g}"),
     "polarity_flip_fraction": ("same-pixel successive events of opposite polarity", "{:.3f}"),
-    "hot_pixels": ("hot pixels (count)", "{:.0f}"),
+    "hot_pixels": ("hot pixels (count; per sequence for a dataset)", "{:.3g}"),
     "hot_pixel_rate_hz_median": ("hot-pixel rate, median (Hz)", "{:.3g}"),
     "hot_pixel_rate_hz_max": ("hot-pixel rate, max (Hz)", "{:.3g}"),
     "hot_pixel_event_share": ("share of events from hot pixels", "{:.3g}"),
