@@ -123,6 +123,9 @@ def _load_aedat4_recording(path: Path, undistort: bool) -> _Loaded:
     gt_path = path.with_suffix(".npz")
     if not gt_path.is_file():
         raise FileNotFoundError(f"{path}: ground-truth file {gt_path} not found (format: docs/data.md)")
+    from ev2hands.events.readers.numpy_io import check_numpy_sizes
+
+    check_numpy_sizes(gt_path)  # a corrupt header must not trigger a giant allocation
     with np.load(gt_path, allow_pickle=False) as gt:
         missing = [key for key in GT_FIELDS_NPZ if key not in gt.files]
         if missing:
