@@ -114,7 +114,7 @@ def _frames_for_video(
             render_panels(
                 int(t_all[k]), points.get(k), vertices.get(k), pred["present"][k], tracker.training_camera,
                 faces, joints=pred["joints"][k], gt_joints=gt_j, gt_present=gt_p,
-                valid=bool(pred["valid"][k]),
+                valid=bool(pred["valid"][k]), t_offset_us=int(t_all[0]) - tracker.window_us,
             )
         )  # fmt: skip
     return frames

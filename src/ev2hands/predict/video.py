@@ -116,11 +116,13 @@ def render_panels(
     gt_joints: np.ndarray | None = None,
     gt_present: np.ndarray | None = None,
     valid: bool = True,
+    t_offset_us: int = 0,
 ) -> np.ndarray:
     """One video frame ``(H, k·W, 3)`` uint8 (k = 3, or 4 with ground truth) for step ``t_us``.
 
     ``points`` (N,4) int32 ``(x, y, polarity, class)`` in training-camera pixels (from the tracker),
-    ``vertices (2,V,3)`` m, ``present (2,)``, ``joints``/``gt_joints`` ``(2,21,3)`` m in the camera frame.
+    ``vertices (2,V,3)`` m, ``present (2,)``, ``joints``/``gt_joints`` ``(2,21,3)`` m in the camera frame;
+    the overlay shows ``t_us - t_offset_us`` in seconds (time since the recording's start).
     """
     from PIL import Image, ImageDraw
 
@@ -141,7 +143,7 @@ def render_panels(
     status = (
         "no data" if not valid else f"L {'on' if present[0] else 'off'}  R {'on' if present[1] else 'off'}"
     )
-    draw.text((4, 4), f"t = {t_us / 1e6:9.4f} s   {status}", fill=(255, 255, 255))
+    draw.text((4, 4), f"t = {(t_us - t_offset_us) / 1e6:8.4f} s   {status}", fill=(255, 255, 255))
     for k, label in enumerate(("events", "segmentation", "meshes")):
         draw.text((k * W + 4, H - 14), label, fill=(255, 255, 255))
     return np.asarray(frame)
