@@ -236,7 +236,7 @@ def _grouped_mlp(
                 h = first.bn(h)
             h = F.relu(h)
         h = mlp(h, start=1)
-        return h.view(batch, rows, nsample, -1).amax(dim=2)
+        return _max(h.view(batch, rows, nsample, -1), dim=2)
 
     w1, b1 = first.folded()
     w_last, b_last = mlp.layers[-1].folded()
@@ -265,6 +265,12 @@ def _grouped_mlp(
     return out.view(batch, rows, -1)
 
 
+def _max(x: Tensor, dim: int) -> Tensor:
+    """Max over ``dim``; with autograd ``max`` (its backward scatters into zeros, ~2.5× cheaper than
+    ``amax``'s equality-mask backward), else ``amax``."""
+    return torch.max(x, dim=dim)[0] if x.requires_grad else x.amax(dim=dim)
+
+
 class GlobalSetAbstraction(nn.Module):
     """Group-all SA: MLP on ``[features, xyz]`` of every point, then the max over points → ``(B, C)``."""
 
@@ -278,7 +284,7 @@ class GlobalSetAbstraction(nn.Module):
 
     def forward(self, xyz: Tensor, feats: Tensor, fused: bool = False) -> Tensor:
         x = torch.cat([feats, xyz.to(feats.dtype)], dim=-1)
-        return self.mlp(x, fused=fused).amax(dim=1)
+        return _max(self.mlp(x, fused=fused), dim=1)
 
 
 class FeaturePropagation(nn.Module):
