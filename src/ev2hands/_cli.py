@@ -54,8 +54,11 @@ def _message(exc: BaseException) -> str:
     try:
         from hydra.errors import InstantiationException
 
-        if isinstance(exc, InstantiationException) and cause is not None and str(cause):
-            text = f"{text.splitlines()[0]}"
+        if isinstance(exc, InstantiationException):
+            lines = text.splitlines()
+            key = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("full_key:")), "")
+            detail = f"{type(cause).__name__}: {cause}" if cause is not None else " ".join(lines[1:2])
+            text = f"{lines[0].rstrip(':')}: {detail}" + (f" (config key: {key})" if key else "")
     except ImportError:  # pragma: no cover
         pass
     return text

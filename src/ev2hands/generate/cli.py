@@ -48,15 +48,47 @@ def run(cfg: DictConfig) -> dict[str, Any]:
     container = OmegaConf.to_container(cfg, resolve=True)
     assert isinstance(container, dict)
     container.pop("hydra", None)
+    check_config(container)
     summary = generate_dataset(container)  # type: ignore[arg-type]
     print(format_summary(summary), flush=True)
     return summary
 
 
+#: Types of the top-level keys of conf/generate.yaml (checked before any work starts).
+CONFIG_TYPES: dict[str, tuple[type, ...]] = {
+    "seed": (int,),
+    "shard": (int, type(None)),
+    "stage": (str,),
+    "overwrite": (bool,),
+    "progress": (bool,),
+    "time_scale": (int, float),
+    "gt_rate_hz": (int,),
+    "sequence_gap_us": (int,),
+    "output_dir": (str,),
+}
+STAGES = ("all", "shards", "manifest", "plan")
+
+
+def check_config(container: dict[str, Any]) -> None:
+    """Reject wrongly typed or out-of-range top-level values with a message naming the key."""
+    from ev2hands._cli import ConfigValueError, check_types
+
+    check_types(container, CONFIG_TYPES)
+    if container.get("stage") not in STAGES:
+        raise ConfigValueError(f"stage={container.get('stage')!r}: expected one of {', '.join(STAGES)}")
+    for key in ("time_scale", "gt_rate_hz"):
+        if key in container and not container[key] > 0:
+            raise ConfigValueError(f"{key}={container[key]!r}: expected a positive number")
+    if container.get("seed") is not None and container["seed"] < 0:
+        raise ConfigValueError(f"seed={container['seed']}: expected an integer >= 0")
+
+
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="generate")
 def main(cfg: DictConfig) -> None:
     """Generate the configured synthetic dataset (or one shard of it, or its manifest)."""
-    run(cfg)
+    from ev2hands._cli import report_user_errors
+
+    report_user_errors("ev2hands.generate", run, cfg)
 
 
 if __name__ == "__main__":
