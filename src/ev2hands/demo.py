@@ -8,6 +8,9 @@
    ``test_predictions.npz`` and ``pck_curves.png``.
 4. Prints the test R-AUC / RR-AUC / MPJPE beside the mean-pose baseline's (the training split's mean
    root-relative pose at its mean position), so you can see that it learned.
+5. Tracks one synthetic test sequence with the trained model at 1 kHz (the streaming tracker, as on a
+   recording) into ``<out>/tracking/``: ``predictions.npz`` and a video with the ground truth beside the
+   prediction.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -211,6 +215,17 @@ def train_quickstart(run_dir: Path, data_root: Path, overrides: Sequence[str] = 
     return metrics
 
 
+def track_test_sequence(out_dir: Path, data_root: Path, ckpt_path: Path, sequence: int = 0) -> Any:
+    """Step 5: cut one test sequence out of the dataset and track it (video with the ground truth)."""
+    from ev2hands.predict import synthetic_test_recording, track_recording
+
+    recording = synthetic_test_recording(data_root, out_dir, split="test", sequence=sequence)
+    print(
+        f"\ntracking test sequence {recording.sequence} ('{recording.action}') with {ckpt_path}", flush=True
+    )
+    return track_recording(recording.events_path, ckpt_path, out_dir, gt=recording.gt, video="video.gif")
+
+
 def format_comparison(metrics: dict[str, float]) -> str:
     """Model vs mean-pose baseline, one metric a line."""
     rows = [("R-AUC (0-100 mm)", "r_auc", True), ("RR-AUC (0-100 mm)", "rr_auc", True),
@@ -252,6 +267,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=2, help="parallel shard processes for the dataset")
     parser.add_argument("--skip-train", action="store_true", help="only step 1 (pictures and clip)")
+    parser.add_argument(
+        "--skip-track", action="store_true", help="do not track a test sequence after training"
+    )
     parser.add_argument("overrides", nargs="*", help="extra training overrides, e.g. trainer.max_steps=300")
     args = parser.parse_args(argv)
     if args.action not in ACTIONS:
@@ -290,6 +308,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     print(f"  metrics         : {(run_dir / 'metrics.json').resolve()}")
     print(f"  predictions     : {(run_dir / 'test_predictions.npz').resolve()}")
     print(f"  PCK curves      : {(run_dir / 'pck_curves.png').resolve()}")
+    if not args.skip_track:
+        tracked = track_test_sequence(args.out / "tracking", data_root, run_dir / "model.ckpt")
+        print(tracked.summary())
     print(f"  done in {time.perf_counter() - start:.1f} s")
 
 
