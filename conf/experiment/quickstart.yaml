@@ -14,6 +14,6 @@ data:
 representation:
   num_points: 1024
 trainer:
-  max_steps: 1500
-  val_check_interval: 250
+  max_steps: 1200
+  val_check_interval: 300
   limit_val_batches: 20
