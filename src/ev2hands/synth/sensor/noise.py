@@ -78,22 +78,53 @@ def flicker_upsample(
     dts = np.diff(t_all)
     pieces = np.maximum(1, -(-dts // max_step))  # ceil
     total = int(pieces.sum())
-    pair = np.repeat(np.arange(len(times)), pieces)
-    j = np.arange(total) - np.repeat(np.cumsum(pieces) - pieces, pieces) + 1  # 1..pieces within the pair
-    t0 = t_all[pair]
-    t_new = t0 + (j * dts[pair]) // pieces[pair]
-    frac = (t_new - t0) / dts[pair]
-    raw_all = np.concatenate([prev_raw[None], frames]).astype(np.float64)
-    out = raw_all[pair] * (1.0 - frac)[:, None] + raw_all[pair + 1] * frac[:, None]
-    last = j == pieces[pair]
-    out[last] = raw_all[pair[last] + 1]  # the original frames exactly
-    out += flicker_log_gain(t_new, flicker_hz, depth, phase)[:, None]
+    out = np.empty((total, frames.shape[1]), dtype=np.float64)
+    t_new = np.empty(total, dtype=np.int64)
+    _flicker_kernel(
+        np.asarray(prev_raw, dtype=np.float64),
+        np.ascontiguousarray(frames),
+        t_all,
+        pieces,
+        float(flicker_hz),
+        float(depth),
+        float(phase),
+        out,
+        t_new,
+    )
     lab_out = None
     if labels is not None:
+        pair = np.repeat(np.arange(len(times)), pieces)
         lab_all = np.concatenate([prev_labels[None], labels])
-        after = 2 * (t_new - t0) > dts[pair]
+        after = 2 * (t_new - t_all[pair]) > dts[pair]
         lab_out = np.where(after[:, None], lab_all[pair + 1], lab_all[pair])
     return out, t_new, lab_out
+
+
+@njit(cache=True)
+def _flicker_kernel(prev, frames, t_all, pieces, flicker_hz, depth, phase, out, t_new):  # type: ignore[no-untyped-def]
+    """Sub-steps of every pair (linear in log between the frames) plus the flicker gain, one pass."""
+    npix = frames.shape[1]
+    j = 0
+    for k in range(frames.shape[0]):
+        t0 = t_all[k]
+        dt = t_all[k + 1] - t0
+        count = pieces[k]
+        for s in range(1, count + 1):
+            t = t0 + (s * dt) // count
+            gain = np.log1p(depth * np.sin(2.0 * np.pi * flicker_hz * t * 1e-6 + phase))
+            t_new[j] = t
+            if s == count:  # the original frame exactly
+                for i in range(npix):
+                    out[j, i] = frames[k, i] + gain
+            elif k == 0:
+                f = (t - t0) / dt
+                for i in range(npix):
+                    out[j, i] = prev[i] * (1.0 - f) + frames[0, i] * f + gain
+            else:
+                f = (t - t0) / dt
+                for i in range(npix):
+                    out[j, i] = frames[k - 1, i] * (1.0 - f) + frames[k, i] * f + gain
+            j += 1
 
 
 @njit(cache=True)
