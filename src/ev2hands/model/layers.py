@@ -36,6 +36,8 @@ __all__ = ["FeaturePropagation", "MLPHead", "PointwiseLayer", "SetAbstraction", 
 #: on CUDA ``CUDA_GROUP_BLOCK_ROWS`` (fewer kernel launches).
 GROUP_BLOCK_ROWS = 8192
 CUDA_GROUP_BLOCK_ROWS = 1 << 21
+#: Whether the fused path also gathers raw inputs for narrow layers (else: per-point first layer).
+RAW_GATHER_FUSED = True
 
 
 def _fp32(device: torch.device) -> torch.autocast:
@@ -209,7 +211,7 @@ def _grouped_mlp(
     rows, nsample = idx.shape[1], idx.shape[2]
     first = mlp.layers[0]
     c1 = first.linear.out_features
-    narrow = chans + 3 <= c1
+    narrow = chans + 3 <= c1 and (RAW_GATHER_FUSED or not fused)
     flat_idx = (idx + torch.arange(batch, device=idx.device).view(-1, 1, 1) * num).view(batch * rows, nsample)
     if narrow:
         raw = torch.cat([feats, xyz.to(feats.dtype)], dim=-1).reshape(batch * num, chans + 3)
