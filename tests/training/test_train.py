@@ -172,3 +172,59 @@ def test_foreign_checkpoint_is_refused(compose_train, train_dataset, tmp_path) -
     cfg = compose_train(f"data.root={train_dataset}", f"init_from={bogus}")
     with pytest.raises(CheckpointError, match=r"hyper_parameters\.net"):
         train(cfg)
+
+
+def test_evaluate_retests_a_checkpoint_into_the_same_files(compose_train, train_dataset, tmp_path) -> None:
+    from ev2hands.training.run import evaluate
+
+    train(
+        compose_train(
+            f"data.root={train_dataset}", "trainer.max_steps=1", "test=false", output=tmp_path / "r"
+        )
+    )
+    ckpt = tmp_path / "r" / "checkpoints" / "last.ckpt"
+    out = tmp_path / "eval"
+    cfg = compose_train(f"data.root={train_dataset}", f"ckpt_path={ckpt}", f"output_dir={out}",
+                        "representation=raw", "trainer.enable_progress_bar=false", config="eval",
+                        fast=False)  # fmt: skip
+    metrics = evaluate(cfg)
+    saved = json.loads((out / "metrics.json").read_text())
+    assert saved["test/r_auc"] == pytest.approx(metrics["test/r_auc"])
+    predictions = np.load(out / "test_predictions.npz")
+    assert predictions["pred_joints"].shape[1:] == (2, 21, 3)
+    assert "baseline/r_auc" in saved  # synthetic data: the mean-pose baseline is evaluated too
+
+
+@pytest.mark.slow
+def test_logger_many_writes_csv_tensorboard_and_offline_wandb(
+    compose_train, train_dataset, tmp_path, monkeypatch
+):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    run = tmp_path / "many"
+    train(compose_train(f"data.root={train_dataset}", "logger=many", "trainer.max_steps=2", output=run))
+    assert (run / "csv" / "metrics.csv").is_file()
+    assert list((run / "tensorboard").glob("events.out.tfevents.*"))
+    assert list((run / "wandb").glob("offline-run-*"))
+
+
+@pytest.mark.slow
+def test_multirun_gives_one_run_directory_per_ablation(train_dataset, tmp_path) -> None:
+    import subprocess
+    import sys
+
+    sweep = tmp_path / "sweep"
+    command = [sys.executable, "-m", "ev2hands", "-m", "+experiment=glob(ablation_*)",
+               f"data.root={train_dataset}", f"hydra.sweep.dir={sweep}", "trainer.max_steps=2", "logger=csv",
+               "data.batch_size=2", "representation.num_points=128", "prior_samples=8",
+               "trainer.enable_progress_bar=false"]  # fmt: skip
+    result = subprocess.run(command, capture_output=True, text=True, timeout=1500)
+    assert result.returncode == 0, result.stderr[-3000:]
+    runs = sorted(p for p in sweep.iterdir() if p.is_dir() and (p / "metrics.json").is_file())
+    names = sorted(p.name.split("_", 1)[1] for p in runs)
+    assert names == sorted(["ablation_ec", "ablation_att", "ablation_seg", "ablation_ial", "ablation_raw",
+                            "ablation_lnes"])  # fmt: skip
+    for run in runs:
+        for name in RUN_FILES:
+            assert (run / name).is_file(), (run, name)
+        info = json.loads((run / "run_info.json").read_text())
+        assert info["name"] == run.name.split("_", 1)[1]
