@@ -130,7 +130,8 @@ def build_report(
     }
     notes = (
         "R-AUC / RR-AUC: area under the PCK curve over 0–100 mm (official normalisation: trapezoid / 101, a "
-        "perfect score is 0.985 with the strict <); Coll%: collision percentage of the predicted meshes. Paper figures: "
+        "perfect score is 0.985 with the strict <); Coll%: collision percentage of the predicted meshes. "
+        "Paper figures: "
         "Table 3 (Ev2Hands-S) for synthetic runs, Table 4 (Ev2Hands-R) for real / fine-tuned runs, matched "
         "by the run's switches; Table 1 is the paper's Ev2Hands row on Ev2Hands-R (our per-action rows use "
         "each run's own test set, synthetic actions for synthetic runs)."
