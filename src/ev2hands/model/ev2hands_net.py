@@ -64,19 +64,22 @@ SIZES: dict[str, NetSpec] = {
         reg_global=(256, 512),
         reg_hidden=1024,
     ),
-    # CPU-trainable: 4× fewer centroids, 4× fewer neighbours, narrower (≈ 60× fewer FLOPs).
+    # CPU-trainable: 4× fewer centroids, 4× fewer neighbours, narrower; 32-d per-point features (the
+    # per-point work at N = 2048 dominates a net this small).
     "small": NetSpec(
         sa1=SASpec(128, (0.1, 0.2, 0.4), (8, 16, 32), ((16, 16, 32), (16, 16, 32), (32, 32, 64))),
         sa2=SASpec(32, (0.4, 0.8), (16, 32), ((64, 64, 128), (64, 64, 128))),
         sa3=(128, 256),
         fp3=(128,),
         fp2=(64,),
-        fp1=(64, 64),
-        seg_hidden=64,
-        query_dim=64,
+        fp1=(32,),
+        seg_hidden=32,
+        query_dim=32,
         reg_sa=SASpec(32, (0.4, 0.8), (16, 32), ((32, 32, 64), (32, 32, 64))),
         reg_global=(128, 128),
         reg_hidden=256,
+        seg_dropout=0.0,  # per-point dropout costs more than it helps a net this small (CPU RNG)
+        query_dropout=0.0,
     ),
 }
 
