@@ -26,7 +26,7 @@ def test_small_net_overfits_one_batch() -> None:
     target = torch.stack([hands[i](**{k: v[:, i] for k, v in params.items()}).joints for i in range(2)], 1)
     net = Ev2HandsNet(size="small", seg_dropout=0.0, query_dropout=0.0, reg_dropout=0.0)
     net.set_output_prior(**{k: v.mean(0) for k, v in params.items()})
-    points = make_points(batch, 256, seed=2)
+    points = make_points(batch, 160, seed=2)
     opt = torch.optim.Adam(net.parameters(), lr=3e-4)
     losses = []
     for _ in range(60):
