@@ -105,13 +105,14 @@ def bench_pipeline(seconds: float, sensor: str = "ideal") -> dict[str, float]:
     }
 
 
-def bench_end_to_end(seconds: float, sensor: str = "davis346") -> dict[str, float]:
+def bench_end_to_end(seconds: float, sensor: str = "davis346", *extra: str) -> dict[str, float]:
     """2 shards in parallel through the CLI (Hydra multirun, joblib launcher, n_jobs=2), ``sensor=...``
     (``ideal`` also turns the scene variety off, i.e. the generator as before the sensor model)."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ds"
         overrides = [
             f"sensor={sensor}",
+            *extra,
             "size=quick",
             "size.sequences_per_shard=4",
             "size.splits.train.num_sequences=8",
@@ -161,6 +162,45 @@ def bench_end_to_end(seconds: float, sensor: str = "davis346") -> dict[str, floa
     }
 
 
+def bench_cpu(seconds: float, configs: dict[str, list[str]], rounds: int = 2) -> dict[str, dict[str, float]]:
+    """In-process generation of the end-to-end set (8 sequences × ``seconds``, 2 shards, one after the other)
+    per config, timed by this process's **CPU time** (robust to other load), interleaved, best of ``rounds``."""
+    import torch
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from ev2hands.paths import CONF_DIR
+    from ev2hands.synth.dataset.dataset import generate_dataset
+
+    torch.set_num_threads(1)
+    base = [
+        "size=quick",
+        "size.sequences_per_shard=4",
+        "size.splits.train.num_sequences=8",
+        f"size.splits.train.duration_s={seconds}",
+        "size.splits.val.num_sequences=0",
+        "size.splits.test.num_sequences=0",
+        "progress=false",
+    ]
+    best: dict[str, dict[str, float]] = {}
+    for r in range(rounds + 1):  # round 0 warms up numba caches and the hand models
+        for name, extra in configs.items():
+            with tempfile.TemporaryDirectory() as tmp:
+                with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+                    cfg = compose("generate", overrides=[*base, *extra, f"output_dir={tmp}/ds"])
+                container = OmegaConf.to_container(cfg, resolve=True)
+                start, start_wall = time.process_time(), time.perf_counter()
+                summary = generate_dataset(container)  # type: ignore[arg-type]
+                cpu, wall = time.process_time() - start, time.perf_counter() - start_wall
+            if r == 0:
+                continue
+            row = {"cpu_s": cpu, "wall_s": wall, "events": float(summary["num_events"]),
+                   "simulated_s": float(summary["simulated_s"])}  # fmt: skip
+            if name not in best or cpu < best[name]["cpu_s"]:
+                best[name] = row
+    return best
+
+
 def paper_size_seconds() -> float:
     """Simulated seconds of ``size=paper`` (``conf/size/paper.yaml``: Σ num_sequences · duration_s)."""
     from omegaconf import OmegaConf
@@ -176,12 +216,33 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=200)
     parser.add_argument("--seconds", type=float, default=0.25, help="simulated seconds per sequence")
     parser.add_argument("--skip-e2e", action="store_true")
+    parser.add_argument("--cpu-only", action="store_true", help="only the CPU-time comparison of the sensors")
     args = parser.parse_args()
     print(
         f"CPU: {cpu_model()}, cores: {os.cpu_count()}, load {load_average()}, "
         f"1 torch thread per process, python {platform.python_version()}"
     )
     rows = []
+    cpu_configs = {
+        "sensor=ideal": ["sensor=ideal"],
+        "sensor=davis346": [],
+        "sensor=davis346 variety.enabled=false": ["variety.enabled=false"],
+    }
+    cpu = bench_cpu(args.seconds, cpu_configs)
+    ideal_cpu = cpu["sensor=ideal"]
+    for name, r in cpu.items():
+        rate = r["simulated_s"] / r["cpu_s"]
+        rows.append(
+            (
+                f"in-process generation, 8 sequences x {args.seconds} s, CPU time (1 core), {name}",
+                f"{rate:.3f} sim s / CPU s",
+                f"{r['events']:.0f} events, {r['cpu_s']:.1f} CPU s ({r['wall_s']:.1f} s wall); ratio to "
+                f"sensor=ideal {rate / (ideal_cpu['simulated_s'] / ideal_cpu['cpu_s']):.2f}",
+            )
+        )
+    if args.cpu_only:
+        _print(rows)
+        return
     for distractors in (False, True):
         r = bench_render(args.frames, distractors)
         what = "scene.render 346x260, 2 hands + 2 forearms + background" + (
@@ -225,12 +286,13 @@ def main() -> None:
     if not args.skip_e2e:
         base = bench_end_to_end(args.seconds, "ideal")
         e = bench_end_to_end(args.seconds, "davis346")
-        for name, r in (("ideal", base), ("davis346", e)):
+        plain = bench_end_to_end(args.seconds, "davis346", "variety.enabled=false")
+        for name, r in (("ideal", base), ("davis346", e), ("davis346 variety.enabled=false", plain)):
             rows.append(
                 (
                     f"CLI: 2 shards in parallel (joblib, 2 cores), 8 sequences of 8 actions, sensor={name}",
                     f"{r['sim_s_per_wall_s']:.3f} sim s / wall s",
-                    f"{r['events']:.0f} events in {r['wall_s']:.1f} s wall = {r['events_per_s']:.0f} events/s; "
+                    f"{r['events']:.0f} events in {r['wall_s']:.1f} s wall = {r['events_per_s']:.0f} ev/s; "
                     f"ratio to sensor=ideal {r['sim_s_per_wall_s'] / base['sim_s_per_wall_s']:.2f}",
                 )
             )
@@ -249,11 +311,15 @@ def main() -> None:
                 f"{e['paper_size_hours'] / GOAL_HOURS:.2f}",
             )
         )
+    _print(rows)
+
+
+def _print(rows: list[tuple[str, str, str]]) -> None:
     width = max(len(r[0]) for r in rows)
     print(f"{'what'.ljust(width)} | {'rate':<22} | notes")
     print("-" * (width + 60))
     for what, rate, notes in rows:
-        print(f"{what.ljust(width)} | {rate:<22} | {notes}")
+        print(f"{what.ljust(width)} | {rate:<22} | {notes}", flush=True)
 
 
 if __name__ == "__main__":
