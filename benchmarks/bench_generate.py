@@ -163,8 +163,9 @@ def bench_end_to_end(seconds: float, sensor: str = "davis346", *extra: str) -> d
 
 
 def bench_cpu(seconds: float, configs: dict[str, list[str]], rounds: int = 2) -> dict[str, dict[str, float]]:
-    """In-process generation of the end-to-end set (8 sequences × ``seconds``, 2 shards, one after the other)
-    per config, timed by this process's **CPU time** (robust to other load), interleaved, best of ``rounds``."""
+    """In-process generation of the end-to-end set (8 sequences × ``seconds``, 2 shards one after the
+    other) per config, timed by this process's **CPU time** (robust to other load), interleaved, best of
+    ``rounds``."""
     import torch
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
