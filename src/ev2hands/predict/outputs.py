@@ -40,18 +40,10 @@ HANDS = ("left", "right")
 
 def atomic_file(path: str | os.PathLike[str], write: Callable[[Path], None]) -> Path:
     """Call ``write(tmp)`` on a unique temporary file next to ``path``, then rename it to ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
-    os.close(fd)
-    tmp = Path(name)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    from ev2hands.events.readers._common import atomic_write
+
+    atomic_write(path, write)
+    return Path(path)
 
 
 def atomic_dir(path: str | os.PathLike[str], fill: Callable[[Path], None]) -> Path:
