@@ -403,7 +403,9 @@ class Tracker:
         }
         prob = np.zeros((B, 2), np.float32)
         if len(rows):
-            prob[rows] = 1.0 / (1.0 + np.exp(-outs["presence_logit"].astype(np.float64)))
+            prob[rows] = 1.0 / (
+                1.0 + np.exp(-np.clip(outs["presence_logit"].astype(np.float64), -60.0, 60.0))
+            )
         present = self._hysteresis(prob, valid)
         active = present & valid[:, None]
         if self.smoothing.method != "none":
