@@ -1,6 +1,7 @@
 # @package _global_
 # The CPU demo (make demo): the full model at small size on the quick synthetic set, ~10 minutes on
-# 2 cores. Fewer points per cloud and a short schedule; still learns well above the mean-pose baseline.
+# 2 cores. Fewer points per cloud and a short schedule. Measured (docs/benchmarks.md): validation R-AUC
+# rises 0.52 -> 0.61, but the test split stays below the mean-pose baseline so far.
 defaults:
   - override /representation: ec
   - override /attention: feature_wise
