@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -12,7 +11,7 @@ import torch
 __all__ = ["SEG_CLASSES", "PredictionRecorder"]
 
 #: Segmentation classes scored by ``seg_acc`` / ``seg_miou`` (background, left, right); label 3 (a mixed
-#: pixel, the "no class" key) and unlabelled points are not scored.
+#: pixel or noise, the "no class" key) and unlabelled points are not scored (ev2hands.metrics.segmentation).
 SEG_CLASSES = (0, 1, 2)
 
 
@@ -66,14 +65,10 @@ class PredictionRecorder:
         self.num_samples += size
 
     def _update_confusion(self, logits: torch.Tensor, labels: torch.Tensor, has_seg: Any) -> None:
-        labels = labels.detach().cpu()
-        predicted = logits.detach().argmax(dim=-1).cpu()
-        if torch.is_tensor(has_seg):
-            keep_rows = has_seg.detach().cpu().bool()
-            labels, predicted = labels[keep_rows], predicted[keep_rows]
-        valid = (labels >= 0) & (labels < 4)
-        pairs = labels[valid] * 4 + predicted[valid].clamp(0, 3)
-        self._confusion += np.bincount(pairs.numpy(), minlength=16).reshape(4, 4)
+        from ev2hands.metrics.segmentation import confusion_matrix
+
+        mask = has_seg.detach().cpu().bool() if torch.is_tensor(has_seg) else None
+        self._confusion += confusion_matrix(logits.detach().cpu(), labels.detach().cpu(), mask=mask).numpy()
 
     def arrays(self) -> dict[str, np.ndarray]:
         """Concatenated per-window arrays (empty arrays of the right shapes when nothing was recorded)."""
@@ -104,29 +99,17 @@ class PredictionRecorder:
             metrics["presence_acc"] = float((data["pred_present"] == data["present"]).mean())
         if faces is not None and self._vertices:
             metrics["coll_pct"] = self._collision_pct(faces, data["present"])
-        total = self._confusion[np.ix_(SEG_CLASSES, SEG_CLASSES)]
-        if total.sum() > 0:
-            labelled = self._confusion[list(SEG_CLASSES)].sum()
-            metrics["seg_acc"] = float(np.trace(total) / max(labelled, 1))
-            ious = []
-            for c in SEG_CLASSES:
-                tp = self._confusion[c, c]
-                union = self._confusion[c, :].sum() + self._confusion[:, c].sum() - tp
-                if union > 0:
-                    ious.append(tp / union)
-            metrics["seg_miou"] = float(np.mean(ious)) if ious else math.nan
+        if self._confusion.sum() > 0:
+            from ev2hands.metrics.segmentation import scores_from_confusion
+
+            scores = scores_from_confusion(torch.from_numpy(self._confusion))
+            metrics["seg_acc"], metrics["seg_miou"] = scores["seg_acc"], scores["seg_miou"]
         return metrics
 
     def _collision_pct(self, faces: tuple[np.ndarray, np.ndarray], present: np.ndarray) -> float:
-        """Mean Coll% (colliding face pairs / faces × 100) of the predicted meshes over frames whose
-        hands are both present and closer than 50 mm (paper rule); nan when no frame qualifies."""
-        from ev2hands.hands import collision_percentage
+        """Mean Coll% of the predicted meshes over frames whose hands are both present and closer than
+        50 mm (paper rule; :func:`ev2hands.metrics.coll_pct`); nan when no frame qualifies."""
+        from ev2hands.metrics import coll_pct
 
-        vertices = np.concatenate(self._vertices)
-        both = present.all(axis=1)
-        if not both.any():
-            return math.nan
-        v = torch.from_numpy(vertices[both])
-        left_faces, right_faces = (torch.as_tensor(np.asarray(f), dtype=torch.int64) for f in faces)
-        stats = collision_percentage(v[:, 0], v[:, 1], left_faces, right_faces)
-        return float(stats.mean_pairs_percent)
+        faces_t = tuple(torch.as_tensor(np.asarray(f), dtype=torch.int64) for f in faces)
+        return coll_pct(np.concatenate(self._vertices), present, faces=faces_t)  # type: ignore[arg-type]

@@ -53,11 +53,11 @@ def _container(node: Any) -> Any:
 
 def _camera_of(datamodule: Any) -> dict[str, Any] | None:
     """The synthetic dataset's camera (manifest), or ``None`` for data without one fixed camera."""
-    root = getattr(datamodule, "root", None)
-    manifest = Path(root) / "manifest.json" if root is not None else None
-    if manifest is None or not manifest.is_file():
+    if not datamodule_has_mano(datamodule):
         return None
-    camera = json.loads(manifest.read_text()).get("camera")
+    from ev2hands.data import load_manifest
+
+    camera = load_manifest(datamodule.root).get("camera")
     if not isinstance(camera, Mapping):
         return None
     return {"width": int(camera["width"]), "height": int(camera["height"]), "K": camera["K"]}
@@ -306,19 +306,12 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
 
     load_weights(module.net, network_state_dict(checkpoint), checkpoint_path, strict=True,
                  source_config=hparams["net"], target_config=module.hparams["net"])  # fmt: skip
-    if "output_prior" in checkpoint:
-        pass
     loggers = _instantiate_dict(cfg.get("logger"), "logger")
     trainer = instantiate(
         cfg.trainer, logger=loggers or False, callbacks=[], default_root_dir=str(output_dir)
     )
     trainer.test(module, datamodule=datamodule)
-    prior = compute_prior(datamodule, split="train") if datamodule_has_train_mano(datamodule) else None
+    prior = compute_prior(datamodule, split="train") if datamodule_has_mano(datamodule) else None
     metrics = write_run_files(output_dir, module, prior)
     metrics["output_dir"] = str(output_dir)  # type: ignore[assignment]
     return metrics
-
-
-def datamodule_has_train_mano(datamodule: Any) -> bool:
-    """Synthetic data whose train split can give the mean-pose baseline."""
-    return datamodule_has_mano(datamodule)
