@@ -13,7 +13,7 @@ import time
 import numpy as np
 from numba import njit
 
-from _machine import cpu_model, load_average  # same folder (run as a script)
+from _machine import cpu_model, load_average, median_seconds  # same folder (run as a script)
 from ev2hands.synth.sensor.esim import simulate_events, simulate_events_reference
 
 GOAL_FPS, GOAL_EPS = 1800.0, 4.0e6
@@ -75,13 +75,7 @@ def plain_numba_esim(video, t_us, threshold):  # type: ignore[no-untyped-def]
 
 
 def _best_of(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
-    fn()
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
+    return median_seconds(fn, repeats, warmup=1)[1]
 
 
 def _davis346_nominal() -> dict:

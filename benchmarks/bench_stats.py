@@ -11,12 +11,11 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import time
 from pathlib import Path
 
 import numpy as np
 
-from _machine import cpu_model, load_average  # same folder (run as a script)
+from _machine import cpu_model, load_average, median_seconds  # same folder (run as a script)
 
 REAL = (
     Path(__file__).resolve().parents[2]
@@ -28,12 +27,7 @@ REAL = (
 
 
 def _best(fn, repeats: int) -> float:  # type: ignore[no-untyped-def]
-    best = np.inf
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
+    return median_seconds(fn, repeats, warmup=0)[1]
 
 
 def main() -> None:
