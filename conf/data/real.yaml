@@ -16,3 +16,4 @@ min_events: 2048
 undistort: true
 augment: ${augment}
 seed: ${oc.select:seed,0}
+max_val_windows: null  # validate on at most this many windows, evenly spaced over the val split

@@ -17,3 +17,4 @@ label_rule: ${oc.select:representation.label_rule,unanimous}
 augment: ${augment}
 seed: ${oc.select:seed,0}
 verify: quick       # quick | full | none: shard checks against the manifest on open (docs/data.md)
+max_val_windows: null  # validate on at most this many windows, evenly spaced over the val split

@@ -167,3 +167,19 @@ def test_augment_mapping_builds_event_augmentation(tiny_dataset: Path) -> None:
     assert SyntheticEventsDataModule(tiny_dataset, augment={}).augment is None
     with pytest.raises(ValueError, match="unknown option"):
         SyntheticEventsDataModule(tiny_dataset, augment={"noise": 0.1})
+
+
+def test_max_val_windows_spreads_validation_over_the_whole_split(tiny_dataset: Path) -> None:
+    full = SyntheticEventsDataModule(tiny_dataset, batch_size=4, num_points=64)
+    full.setup("validate")
+    size = len(full.val_set)
+    assert size > 7
+    dm = SyntheticEventsDataModule(tiny_dataset, batch_size=4, num_points=64, max_val_windows=7)
+    dm.setup("validate")
+    indices = torch.cat([b["index"] for b in dm.val_dataloader()])
+    assert len(indices) == 7 and int(indices[0]) == 0 and int(indices[-1]) == size - 1
+    assert torch.all(indices.diff() > 0)
+    big = SyntheticEventsDataModule(tiny_dataset, batch_size=4, num_points=64, max_val_windows=10 * size)
+    assert len(big.val_dataloader().dataset) == size
+    with pytest.raises(ValueError, match="max_val_windows"):
+        SyntheticEventsDataModule(tiny_dataset, batch_size=4, max_val_windows=0)

@@ -11,7 +11,7 @@ from typing import Any
 import lightning as L
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset, DistributedSampler
+from torch.utils.data import DataLoader, Dataset, DistributedSampler, Subset
 
 from .collate import collate_event_batch
 from .real import RealEventsDataset, find_recordings, select_recordings
@@ -81,6 +81,19 @@ def build_augment(augment: Augment | Mapping[str, Any] | None) -> Augment | None
     raise ValueError(f"augment must be None, a callable or a mapping, got {type(augment).__name__}")
 
 
+def evenly_spaced_subset(dataset: Dataset, max_items: int | None) -> Dataset:
+    """``dataset`` itself, or at most ``max_items`` of its items evenly spaced over the whole index range.
+
+    Validation on a subset then still covers every sequence and action (the first ``k`` batches of an
+    index-ordered split would cover only its first sequences).
+    """
+    size = len(dataset)  # type: ignore[arg-type]
+    if max_items is None or size <= max_items:
+        return dataset
+    indices = np.unique(np.linspace(0, size - 1, int(max_items)).round().astype(np.int64))
+    return Subset(dataset, indices.tolist())
+
+
 class _EventDataModule(L.LightningDataModule):
     """Shared loader logic: train shuffles with :class:`EpochSampler`, val/test keep the index order."""
 
@@ -92,6 +105,7 @@ class _EventDataModule(L.LightningDataModule):
         pin_memory: bool | None,
         drop_last: bool,
         eval_batch_size: int | None,
+        max_val_windows: int | None = None,
     ) -> None:
         super().__init__()
         if int(batch_size) <= 0:
@@ -104,6 +118,9 @@ class _EventDataModule(L.LightningDataModule):
         self.seed = int(seed)
         self.pin_memory = torch.cuda.is_available() if pin_memory is None else bool(pin_memory)
         self.drop_last = bool(drop_last)
+        if max_val_windows is not None and int(max_val_windows) <= 0:
+            raise ValueError(f"max_val_windows must be positive or null, got {max_val_windows}")
+        self.max_val_windows = None if max_val_windows is None else int(max_val_windows)
         self.train_set: Dataset | None = None
         self.val_set: Dataset | None = None
         self.test_set: Dataset | None = None
@@ -147,7 +164,9 @@ class _EventDataModule(L.LightningDataModule):
     def val_dataloader(self) -> DataLoader | list:
         if self.val_set is None:
             self.setup("validate")
-        return [] if self.val_set is None else self._loader(self.val_set, train=False)
+        if self.val_set is None:
+            return []
+        return self._loader(evenly_spaced_subset(self.val_set, self.max_val_windows), train=False)
 
     def test_dataloader(self) -> DataLoader:
         if self.test_set is None:
@@ -166,7 +185,8 @@ class SyntheticEventsDataModule(_EventDataModule):
     :func:`build_augment`) applies to the train split only. ``pin_memory=None`` pins only when CUDA is
     available; workers persist only when ``num_workers > 0``. ``verify`` (``"quick"`` default, ``"full"``,
     ``"none"``): how much every shard is checked against the manifest when a split is opened
-    (:mod:`ev2hands.data.verify`).
+    (:mod:`ev2hands.data.verify`). ``max_val_windows``: validate on at most this many windows, evenly spaced
+    over the whole val split (``None``: every window).
     """
 
     def __init__(
@@ -192,8 +212,11 @@ class SyntheticEventsDataModule(_EventDataModule):
         splits: Mapping[str, str] | None = None,
         label_rule: str = "unanimous",
         verify: str = "quick",
+        max_val_windows: int | None = None,
     ) -> None:
-        super().__init__(batch_size, num_workers, seed, pin_memory, drop_last, eval_batch_size)
+        super().__init__(
+            batch_size, num_workers, seed, pin_memory, drop_last, eval_batch_size, max_val_windows
+        )
         from .verify import check_verify
 
         self.verify = check_verify(verify)
@@ -232,7 +255,7 @@ class RealEventsDataModule(_EventDataModule):
     ``train_subjects`` / ``val_subjects`` / ``test_subjects``: subject ids (``3`` matches
     ``subject_3_event.pickle`` and ``hands_3_event.pickle``) or recording names (``"hands_2"``). A subject
     without a recording raises a ``ValueError``; a split with no subjects has no loader (``val``: an empty
-    list, which Lightning skips).
+    list, which Lightning skips). ``max_val_windows`` as in :class:`SyntheticEventsDataModule`.
     """
 
     def __init__(
@@ -257,8 +280,11 @@ class RealEventsDataModule(_EventDataModule):
         pin_memory: bool | None = None,
         drop_last: bool = False,
         eval_batch_size: int | None = None,
+        max_val_windows: int | None = None,
     ) -> None:
-        super().__init__(batch_size, num_workers, seed, pin_memory, drop_last, eval_batch_size)
+        super().__init__(
+            batch_size, num_workers, seed, pin_memory, drop_last, eval_batch_size, max_val_windows
+        )
         self.root = Path(root)
         self.subjects = {
             "train": list(train_subjects or []),
