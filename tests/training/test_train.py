@@ -228,3 +228,20 @@ def test_multirun_gives_one_run_directory_per_ablation(train_dataset, tmp_path) 
             assert (run / name).is_file(), (run, name)
         info = json.loads((run / "run_info.json").read_text())
         assert info["name"] == run.name.split("_", 1)[1]
+
+
+def test_validation_logs_the_mean_pose_baseline(compose_train, train_dataset, tmp_path) -> None:
+    import csv
+
+    run = tmp_path / "run"
+    cfg = compose_train(
+        f"data.root={train_dataset}", "trainer.max_steps=2", "trainer.val_check_interval=2", "logger=csv",
+        "data.max_val_windows=6", "test=false", output=run,
+    )  # fmt: skip
+    train(cfg)
+    rows = [r for r in csv.DictReader((run / "csv" / "metrics.csv").open()) if r.get("val/baseline_r_auc")]
+    assert rows, "no validation row with val/baseline_r_auc"
+    for key in ("val/baseline_r_auc", "val/baseline_rr_auc"):
+        assert 0.0 <= float(rows[-1][key]) <= 1.0
+    assert float(rows[-1]["val/baseline_mpjpe_mm"]) > 0.0
+    assert rows[-1]["val/r_auc"] and rows[-1]["val/baseline_r_auc"] != rows[-1]["val/r_auc"]

@@ -73,6 +73,9 @@ class Ev2HandsModule(L.LightningModule):
         self.loss_set = LossSet(**dict(self.hparams["loss"]))
         self.recorders = {stage: PredictionRecorder() for stage in ("val", "test")}
         self.last_test: dict[str, Any] | None = None
+        #: ``(2,21,3)`` metres: the mean-pose baseline's prediction; when set, validation also logs its
+        #: ``val/baseline_r_auc``, ``val/baseline_rr_auc`` and ``val/baseline_mpjpe_mm`` on the same windows.
+        self.baseline_joints: np.ndarray | None = None
         self.nonfinite: dict[str, Any] | None = None
 
     def forward(self, events: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -144,6 +147,15 @@ class Ev2HandsModule(L.LightningModule):
 
     def on_validation_epoch_end(self) -> None:
         self._log_metrics("val")
+        data = self.recorders["val"].arrays() if self.baseline_joints is not None else None
+        if data is not None and len(data["gt_joints"]):
+            from ev2hands.metrics import pose_metrics
+
+            baseline = np.broadcast_to(self.baseline_joints, data["gt_joints"].shape)
+            values = pose_metrics(baseline, data["gt_joints"], data["present"])
+            for name in ("r_auc", "rr_auc", "mpjpe_mm"):
+                if values.get(name) is not None and math.isfinite(values[name]):
+                    self.log(f"val/baseline_{name}", float(values[name]))
 
     def on_test_epoch_end(self) -> None:
         metrics = self._log_metrics("test")

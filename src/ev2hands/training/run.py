@@ -166,6 +166,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
         needs_prior = bool(cfg.get("output_prior", True)) or bool(cfg.get("test", True))
         if needs_prior and datamodule_has_mano(datamodule):
             prior = compute_prior(datamodule, max_samples=int(cfg.get("prior_samples", 2048)))
+            module.baseline_joints = prior.mean_joints
             if cfg.get("output_prior", True) and not cfg.get("init_from") and not cfg.get("ckpt_path"):
                 module.net.set_output_prior(**prior.network_prior())
         callbacks = _instantiate_dict(cfg.get("callbacks"), "callbacks")
