@@ -201,12 +201,18 @@ def mpjpe_change(args: argparse.Namespace) -> None:
     from ev2hands.data.synthetic import SyntheticEventsDataset
 
     device = torch.device(args.device)
-    net = load_network(args.ckpt).eval().to(device)
-    rep = "lnes" if not hasattr(net, "attention_kind") else ("ec" if net.in_channels == 5 else "raw")
-    dataset = SyntheticEventsDataset(args.data, "test", representation=rep, show_progress=False)
+    loaded = load_network(args.ckpt)
+    net = loaded.net.to(device).eval()
+    representation = dict(loaded.representation)
+    rep = str(representation.get("name", "ec"))
+    dataset = SyntheticEventsDataset(
+        args.data, "test", representation=rep, num_points=int(representation.get("num_points", 2048)),
+        counts=str(representation.get("counts", "raw")), show_progress=False,
+    )  # fmt: skip
     n = min(len(dataset), args.max_windows)
+    spread = torch.linspace(0, len(dataset) - 1, n).round().long().unique().tolist()  # the whole split
     loader = DataLoader(
-        torch.utils.data.Subset(dataset, range(n)), batch_size=32, collate_fn=collate_event_batch
+        torch.utils.data.Subset(dataset, spread), batch_size=32, collate_fn=collate_event_batch
     )
     amp_dtype = torch.bfloat16
     can_bf16 = device.type == "cuda" or cpu_has_bf16()

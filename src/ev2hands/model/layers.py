@@ -32,9 +32,10 @@ from ev2hands.model.pointnet2 import index_points, interpolation_weights, three_
 
 __all__ = ["FeaturePropagation", "MLPHead", "PointwiseLayer", "SetAbstraction", "SharedMLP"]
 
-#: Rows (centroids × neighbours) of one block of the fused grouped MLP on CPU (≈ 1–8 MiB per activation);
-#: on CUDA ``CUDA_GROUP_BLOCK_ROWS`` (fewer kernel launches).
-GROUP_BLOCK_ROWS = 8192
+#: Rows (centroids × neighbours) of one block of the fused grouped MLP on CPU (≤ 2 MiB per activation, about
+#: one core's L2; 2048 rows measured 8–10 % faster than 8192 at B = 16, docs/benchmarks/model.md); on CUDA
+#: ``CUDA_GROUP_BLOCK_ROWS`` (fewer kernel launches).
+GROUP_BLOCK_ROWS = 2048
 CUDA_GROUP_BLOCK_ROWS = 1 << 21
 #: Whether the fused path also gathers raw inputs for narrow layers (else: per-point first layer).
 RAW_GATHER_FUSED = True
