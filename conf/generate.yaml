@@ -28,7 +28,8 @@ gt_rate_hz: 1000
 sequence_gap_us: 100000
 
 # Scene variety of real recordings, drawn per procedural sequence (docs/generate.md, synth/motion/variety.py).
-# enabled: null = on, except with sensor=ideal (which then reproduces the earlier output byte for byte).
+# enabled: null = the size's `variety` (quick: off), else on, except with sensor=ideal (which then reproduces
+# the earlier output byte for byte).
 variety:
   enabled: null
   single_hand_probability: 0.15   # one hand (left/right 50/50) absent for the whole sequence

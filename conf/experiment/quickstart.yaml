@@ -1,7 +1,12 @@
 # @package _global_
-# The CPU demo (make demo): the full model at small size on the quick synthetic set, ~10 minutes on
-# 2 cores. Fewer points per cloud and a short schedule. Measured (docs/benchmarks.md): validation R-AUC
-# rises 0.52 -> 0.61, but the test split stays below the mean-pose baseline so far.
+# The CPU demo (make demo): the full model (EC + attention + L_seg + IAL) at small size on the quick set,
+# 1,800 steps, ~12 minutes on 2 cores. A CPU-scale schedule (docs/training.md, "The CPU demo"):
+# * windows of 2,048 consecutive events (the official Ev2Hands-S windowing): 2 ms windows of a slow
+#   moment hold almost no hand events (a third of them < 100);
+# * validation on 400 windows spread over the whole val split, with the mean-pose baseline logged beside;
+# * the joint terms lead and the MANO parameter terms are off: at this step count the parameter l2 terms
+#   (λ_MANO = 10) pull the outputs to the parameters' means and the network stays below the mean-pose
+#   baseline (measured in docs/benchmarks.md).
 defaults:
   - override /representation: ec
   - override /attention: feature_wise
@@ -12,9 +17,22 @@ tags: [quickstart]
 data:
   root: ${paths.data_dir}/synthetic/quick
   batch_size: 16
+  window: count
+  count: 2048
+  count_stride: 512
+  max_val_windows: 400
 representation:
   num_points: 1024
+loss:
+  weights:
+    joints: 0.03
+    joints_rel: 0.1
+    mano_orient: 0.0
+    mano_pose: 0.0
+    mano_shape: 0.0
+    mano_transl: 0.0
 trainer:
-  max_steps: 1200
+  max_steps: 1800
+  max_time: "00:00:13:00"   # a guard for slower machines: stop, then test the best validation checkpoint
   val_check_interval: 300
-  limit_val_batches: 20
+  limit_val_batches: 1.0

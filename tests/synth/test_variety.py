@@ -153,3 +153,18 @@ def test_generator_applies_variety_per_sequence_and_ideal_turns_it_off(tmp_path)
         p = present[seq == s]
         assert p.any(axis=0).sum() == 1  # exactly one hand in each sequence
     assert len(set(np.unique(labels)) & {1, 2}) >= 1
+
+
+def test_quick_size_turns_the_variety_off_unless_asked() -> None:
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from ev2hands.paths import CONF_DIR
+    from ev2hands.synth.dataset.dataset import variety_enabled
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        quick = OmegaConf.to_container(compose("generate", overrides=["size=quick"]))
+        forced = OmegaConf.to_container(compose("generate", overrides=["size=quick", "variety.enabled=true"]))
+        paper = OmegaConf.to_container(compose("generate", overrides=["size=paper"]))
+    assert not variety_enabled(quick)
+    assert variety_enabled(forced) and variety_enabled(paper)

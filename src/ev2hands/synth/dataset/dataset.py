@@ -304,12 +304,15 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
 
 
 def variety_enabled(cfg: dict[str, Any]) -> bool:
-    """Whether procedural sequences get the scene variety of ``cfg.variety`` (``enabled: null`` = auto:
-    on, except with ``sensor=ideal``, which reproduces the generator's earlier output)."""
+    """Whether procedural sequences get the scene variety of ``cfg.variety``. ``enabled: null`` = the size's
+    ``variety`` (the ``quick`` demo size: off), else auto: on, except with ``sensor=ideal``, which reproduces
+    the generator's earlier output."""
     variety = cfg.get("variety")
     if not variety:
         return False
     enabled = variety.get("enabled")
+    if enabled is None:
+        enabled = (cfg.get("size") or {}).get("variety")
     if enabled is None:
         return (cfg.get("sensor") or {}).get("name", "ideal") != "ideal"
     return bool(enabled)
