@@ -1,6 +1,6 @@
 # @package _global_
 # The CPU demo (make demo): the full model (EC + attention + L_seg + IAL) at small size on the quick set,
-# 1,800 steps, ~12 minutes on 2 cores. A CPU-scale schedule (docs/training.md, "The CPU demo"):
+# 2,200 steps, ~12-14 minutes on 2 cores. A CPU-scale schedule (docs/training.md, "The CPU demo"):
 # * windows of 2,048 consecutive events (the official Ev2Hands-S windowing): 2 ms windows of a slow
 #   moment hold almost no hand events (a third of them < 100);
 # * validation on 400 windows spread over the whole val split, with the mean-pose baseline logged beside;
@@ -32,7 +32,7 @@ loss:
     mano_shape: 0.0
     mano_transl: 0.0
 trainer:
-  max_steps: 1800
-  max_time: "00:00:13:00"   # a guard for slower machines: stop, then test the best validation checkpoint
+  max_steps: 2200
+  max_time: "00:00:14:00"   # a guard for slower machines: stop, then test the best validation checkpoint
   val_check_interval: 300
   limit_val_batches: 1.0
