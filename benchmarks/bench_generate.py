@@ -105,23 +105,27 @@ def bench_pipeline(seconds: float, sensor: str = "ideal") -> dict[str, float]:
     }
 
 
+def bench_set_overrides(seconds: float) -> list[str]:
+    """Generate overrides of the benchmark set: 8 training sequences of ``seconds`` in 2 shards. The scene
+    variety follows the sensor (``size.variety=null``: the ``quick`` size itself turns it off)."""
+    return [
+        "size=quick",
+        "size.variety=null",
+        "size.sequences_per_shard=4",
+        "size.splits.train.num_sequences=8",
+        f"size.splits.train.duration_s={seconds}",
+        "size.splits.val.num_sequences=0",
+        "size.splits.test.num_sequences=0",
+        "progress=false",
+    ]
+
+
 def bench_end_to_end(seconds: float, sensor: str = "davis346", *extra: str) -> dict[str, float]:
     """2 shards in parallel through the CLI (Hydra multirun, joblib launcher, n_jobs=2), ``sensor=...``
     (``ideal`` also turns the scene variety off, i.e. the generator as before the sensor model)."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ds"
-        overrides = [
-            f"sensor={sensor}",
-            *extra,
-            "size=quick",
-            "size.sequences_per_shard=4",
-            "size.splits.train.num_sequences=8",
-            f"size.splits.train.duration_s={seconds}",
-            "size.splits.val.num_sequences=0",
-            "size.splits.test.num_sequences=0",
-            "progress=false",
-            f"output_dir={out}",
-        ]
+        overrides = [f"sensor={sensor}", *extra, *bench_set_overrides(seconds), f"output_dir={out}"]
         env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
         start = time.perf_counter()
         subprocess.run(
@@ -174,15 +178,7 @@ def bench_cpu(seconds: float, configs: dict[str, list[str]], rounds: int = 2) ->
     from ev2hands.synth.dataset.dataset import generate_dataset
 
     torch.set_num_threads(1)
-    base = [
-        "size=quick",
-        "size.sequences_per_shard=4",
-        "size.splits.train.num_sequences=8",
-        f"size.splits.train.duration_s={seconds}",
-        "size.splits.val.num_sequences=0",
-        "size.splits.test.num_sequences=0",
-        "progress=false",
-    ]
+    base = bench_set_overrides(seconds)
     best: dict[str, dict[str, float]] = {}
     for r in range(rounds + 1):  # round 0 warms up numba caches and the hand models
         for name, extra in configs.items():
