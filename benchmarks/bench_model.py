@@ -198,6 +198,7 @@ def mpjpe_change(args: argparse.Namespace) -> None:
     from torch.utils.data import DataLoader
 
     from ev2hands.data.collate import collate_event_batch
+    from ev2hands.data.datamodules import evenly_spaced_subset
     from ev2hands.data.synthetic import SyntheticEventsDataset
 
     device = torch.device(args.device)
@@ -209,11 +210,9 @@ def mpjpe_change(args: argparse.Namespace) -> None:
         args.data, "test", representation=rep, num_points=int(representation.get("num_points", 2048)),
         counts=str(representation.get("counts", "raw")), show_progress=False,
     )  # fmt: skip
-    n = min(len(dataset), args.max_windows)
-    spread = torch.linspace(0, len(dataset) - 1, n).round().long().unique().tolist()  # the whole split
-    loader = DataLoader(
-        torch.utils.data.Subset(dataset, spread), batch_size=32, collate_fn=collate_event_batch
-    )
+    subset = evenly_spaced_subset(dataset, args.max_windows)  # windows spread over the whole split
+    n = len(subset)  # type: ignore[arg-type]
+    loader = DataLoader(subset, batch_size=32, collate_fn=collate_event_batch)
     amp_dtype = torch.bfloat16
     can_bf16 = device.type == "cuda" or cpu_has_bf16()
     errs: dict[str, list[torch.Tensor]] = {"fp32": [], "bf16": []}

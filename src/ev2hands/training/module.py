@@ -149,10 +149,9 @@ class Ev2HandsModule(L.LightningModule):
         self._log_metrics("val")
         data = self.recorders["val"].arrays() if self.baseline_joints is not None else None
         if data is not None and len(data["gt_joints"]):
-            from ev2hands.metrics import pose_metrics
+            from .prior import mean_pose_metrics
 
-            baseline = np.broadcast_to(self.baseline_joints, data["gt_joints"].shape)
-            values = pose_metrics(baseline, data["gt_joints"], data["present"])
+            values = mean_pose_metrics(self.baseline_joints, data["gt_joints"], data["present"])
             for name in ("r_auc", "rr_auc", "mpjpe_mm"):
                 if values.get(name) is not None and math.isfinite(values[name]):
                     self.log(f"val/baseline_{name}", float(values[name]))

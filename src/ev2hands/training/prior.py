@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["TrainingPrior", "compute_prior"]
+__all__ = ["TrainingPrior", "compute_prior", "mean_pose_metrics"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,14 @@ def _mean_rotation(axis_angles: np.ndarray) -> np.ndarray:
         u[:, -1] = -u[:, -1]
         rot = u @ vt
     return matrix_to_axis_angle(rot[None])[0].numpy()
+
+
+def mean_pose_metrics(mean_joints: np.ndarray, gt_joints: np.ndarray, present: np.ndarray) -> dict[str, Any]:
+    """Pose metrics (:func:`ev2hands.metrics.pose_metrics`) of the mean-pose baseline, which predicts
+    ``mean_joints (2,21,3)`` metres for every window of ``gt_joints (N,2,21,3)``, ``present (N,2)``."""
+    from ev2hands.metrics import pose_metrics
+
+    return pose_metrics(np.broadcast_to(mean_joints, gt_joints.shape), gt_joints, present)
 
 
 def compute_prior(datamodule: Any, max_samples: int = 2048, split: str = "train") -> TrainingPrior:

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from .prior import TrainingPrior, compute_prior
+from .prior import TrainingPrior, compute_prior, mean_pose_metrics
 
 __all__ = ["evaluate", "resolve_output_dir", "train", "write_run_files"]
 
@@ -225,16 +225,14 @@ def _run_info(cfg: DictConfig, output_dir: Path, prior: TrainingPrior | None, mo
 
 def write_run_files(output_dir: Path, module: Any, prior: TrainingPrior | None) -> dict[str, float]:
     """``metrics.json``, ``test_predictions.npz`` and ``pck_curves.png`` from the module's last test."""
-    from ev2hands.metrics import pose_metrics
-
     result = module.last_test or {"metrics": {}, "predictions": module.recorders["test"].arrays()}
     predictions = result["predictions"]
     metrics = {f"test/{k}": float(v) for k, v in result["metrics"].items() if v is not None}
     baseline_joints = None
     if prior is not None and len(predictions["gt_joints"]):
         baseline_joints = np.broadcast_to(prior.mean_joints, predictions["gt_joints"].shape)
-        for key, value in pose_metrics(
-            baseline_joints, predictions["gt_joints"], predictions["present"]
+        for key, value in mean_pose_metrics(
+            prior.mean_joints, predictions["gt_joints"], predictions["present"]
         ).items():
             metrics[f"baseline/{key}"] = float(value)
     metrics["test/num_windows"] = float(len(predictions["gt_joints"]))
