@@ -14,7 +14,11 @@ Every "1×1 conv" is a :class:`PointwiseLayer` (``nn.Linear`` + ``BatchNorm1d`` 
 In eval mode with gradients off (and :meth:`~ev2hands.model.Ev2HandsNet.fuse_for_inference` not disabled)
 batch-norm is folded into the preceding linear layer, the grouped MLPs run in cache-sized blocks of
 centroids with in-place ReLUs, and the max over neighbours is taken before the last bias and ReLU
-(``max_k relu(W h_k + b) = relu(max_k W h_k + b)``, ReLU and ``+b`` being monotonic). The first layer and
+(``max_k relu(W h_k + b) = relu(max_k W h_k + b)``, ReLU and ``+b`` being monotonic). On CPU two more
+exact savings: a ball with fewer than ``K`` points is padded with its first one, and a repeated neighbour
+cannot change a max, so each centroid's MLP runs only on the slots up to its last distinct one (rounded up
+to 8; 15 % of the paper network's FLOPs on a uniform cloud); per-point MLPs run in blocks of rows whose
+hidden activations stay in cache. The first layer and
 the interpolation stay in float32 under autocast (the ``W_x x_j − W_x c`` difference would lose precision
 in bfloat16).
 """
@@ -22,7 +26,7 @@ in bfloat16).
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -37,6 +41,10 @@ __all__ = ["FeaturePropagation", "MLPHead", "PointwiseLayer", "SetAbstraction", 
 #: ``CUDA_GROUP_BLOCK_ROWS`` (fewer kernel launches).
 GROUP_BLOCK_ROWS = 2048
 CUDA_GROUP_BLOCK_ROWS = 1 << 21
+#: Rows of one block of a fused per-point MLP on CPU (its hidden activations stay in cache).
+ROW_BLOCK = 4096
+#: Neighbour slots are skipped in multiples of this (padding after a ball's last point, CPU fused path).
+SLOT_QUANTUM = 8
 #: Whether the fused path also gathers raw inputs for narrow layers (else: per-point first layer).
 RAW_GATHER_FUSED = True
 
@@ -98,15 +106,23 @@ class SharedMLP(nn.Module):
         return self.layers[-1].linear.out_features
 
     def forward(self, x: Tensor, fused: bool = False, start: int = 0) -> Tensor:
-        """Layers ``start..`` on rows ``(..., C)``; ``fused``: folded BN, in-place ReLU (no autograd)."""
-        for layer in self.layers[start:]:
-            if fused:
-                w, b = layer.folded()
-                shape = x.shape
-                x = torch.addmm(b, x.reshape(-1, shape[-1]), w.t()).relu_().view(*shape[:-1], -1)
-            else:
+        """Layers ``start..`` on rows ``(..., C)``; ``fused``: folded BN, in-place ReLU (no autograd), in
+        blocks of :data:`ROW_BLOCK` rows on CPU."""
+        layers = self.layers[start:]
+        if not fused:
+            for layer in layers:
                 x = layer(x)
-        return x
+            return x
+        if not layers:
+            return x
+        folded = [layer.folded() for layer in layers]
+
+        def chain(h: Tensor) -> Tensor:
+            for w, b in folded:
+                h = torch.addmm(b, h, w.t()).relu_()
+            return h
+
+        return _row_blocked(chain, x)
 
 
 class MLPHead(nn.Module):
@@ -140,16 +156,39 @@ class MLPHead(nn.Module):
             return self.layers[-1](x).view(*shape[:-1], -1)
         scale: Tensor | None = None
         shift: Tensor | None = None
+        folded: list[tuple[Tensor, Tensor]] = []
         for layer in self.layers[:-1]:
             w, b = layer.linear.weight, layer.linear.bias
             if scale is not None and shift is not None:
                 w, b = w * scale, b + w @ shift
-            x = torch.addmm(b, x, w.t()).relu_()
+            folded.append((w, b))
             scale, shift = _bn_affine(layer.bn) if layer.bn is not None else (None, None)
-        w, b = self.layers[-1].folded()
+        w_last, b_last = self.layers[-1].folded()
         if scale is not None and shift is not None:
-            w, b = w * scale, b + w @ shift
-        return torch.addmm(b, x, w.t()).view(*shape[:-1], -1)
+            w_last, b_last = w_last * scale, b_last + w_last @ shift
+
+        def chain(h: Tensor) -> Tensor:
+            for w, b in folded:
+                h = torch.addmm(b, h, w.t()).relu_()
+            return torch.addmm(b_last, h, w_last.t())
+
+        return _row_blocked(chain, x).view(*shape[:-1], -1)
+
+
+def _row_blocked(chain: Callable[[Tensor], Tensor], x: Tensor) -> Tensor:
+    """``chain`` (a row-wise map) on ``x (..., C)``, in blocks of :data:`ROW_BLOCK` rows on CPU (the hidden
+    activations stay in cache), in one go on CUDA or for few rows."""
+    shape = x.shape
+    x = x.reshape(-1, shape[-1])
+    rows = x.shape[0]
+    if x.device.type == "cuda" or rows <= ROW_BLOCK:
+        return chain(x).view(*shape[:-1], -1)
+    first = chain(x[:ROW_BLOCK])
+    out = torch.empty(rows, first.shape[-1], dtype=first.dtype, device=x.device)
+    out[:ROW_BLOCK] = first
+    for r0 in range(ROW_BLOCK, rows, ROW_BLOCK):
+        out[r0 : r0 + ROW_BLOCK] = chain(x[r0 : r0 + ROW_BLOCK])
+    return out.view(*shape[:-1], -1)
 
 
 def _bn_affine(bn: nn.BatchNorm1d) -> tuple[Tensor, Tensor]:
@@ -245,27 +284,65 @@ def _grouped_mlp(
     w_last, b_last = mlp.layers[-1].folded()
     hidden = [layer.folded() for layer in mlp.layers[1:-1]]
     out = torch.empty(batch * rows, mlp.out_channels, dtype=torch.float32, device=feats.device)
-    block_rows = CUDA_GROUP_BLOCK_ROWS if feats.device.type == "cuda" else GROUP_BLOCK_ROWS
-    step = max(1, block_rows // nsample)
     single = len(mlp.layers) == 1
-    for s0 in range(0, batch * rows, step):
-        s1 = min(s0 + step, batch * rows)
+    for order, k, s0, s1 in _row_blocks(flat_idx, feats.device):
+        sel = slice(s0, s1) if order is None else order[s0:s1]
+        n = s1 - s0
+        block_idx = flat_idx[sel, :k].reshape(-1)
         if narrow:
-            g = raw.index_select(0, flat_idx[s0:s1].reshape(-1)).view(s1 - s0, nsample, chans + 3)
-            g[..., chans:] -= centroids[s0:s1]
-            g = torch.addmm(b1, g.view(-1, chans + 3), w1.t()).view(s1 - s0, nsample, c1)
+            g = raw.index_select(0, block_idx).view(n, k, chans + 3)
+            g[..., chans:] -= centroids[sel]
+            g = torch.addmm(b1, g.view(-1, chans + 3), w1.t()).view(n, k, c1)
         else:
-            g = point_rows.index_select(0, flat_idx[s0:s1].reshape(-1)).view(s1 - s0, nsample, c1)
-            g.sub_(centroid_rows[s0:s1, None, :])
+            g = point_rows.index_select(0, block_idx).view(n, k, c1)
+            g.sub_(centroid_rows[sel, None, :])
         if single:  # the first layer is also the last: max before ReLU
-            out[s0:s1] = g.amax(dim=1).float().relu_()
-            continue
-        h = g.relu_().view(-1, c1)
-        for wh, bh in hidden:
-            h = torch.addmm(bh, h, wh.t()).relu_()
-        h = torch.mm(h, w_last.t()).view(s1 - s0, nsample, -1).amax(dim=1)
-        out[s0:s1] = (h.float() + b_last).relu_()
+            h = g.amax(dim=1).float().relu_()
+        else:
+            h = g.relu_().view(-1, c1)
+            for wh, bh in hidden:
+                h = torch.addmm(bh, h, wh.t()).relu_()
+            h = torch.mm(h, w_last.t()).view(n, k, -1).amax(dim=1)
+            h = (h.float() + b_last).relu_()
+        out[sel] = h
     return out.view(batch, rows, -1)
+
+
+def _row_blocks(flat_idx: Tensor, device: torch.device) -> list[tuple[Tensor | None, int, int, int]]:
+    """Blocks ``(order, k, s0, s1)`` of the fused grouped MLP over the rows of ``flat_idx (R, K)``.
+
+    Rows ``order[s0:s1]`` (``order is None``: rows ``s0:s1``) need only their first ``k`` neighbour slots.
+    A ball with fewer than ``K`` points is padded with its first index, and a duplicate neighbour cannot
+    change a max, so the slots after a row's last non-padding one are skipped (exact): on CPU the rows are
+    sorted by that length, rounded up to :data:`SLOT_QUANTUM`, and blocked per length (about
+    :data:`GROUP_BLOCK_ROWS` neighbour rows a block). On CUDA: every slot, one large block.
+    """
+    total, nsample = flat_idx.shape
+    if device.type == "cuda":
+        step = max(1, CUDA_GROUP_BLOCK_ROWS // nsample)
+        return [(None, nsample, s0, min(s0 + step, total)) for s0 in range(0, total, step)]
+    step = max(1, GROUP_BLOCK_ROWS // nsample)
+    full = [(None, nsample, s0, min(s0 + step, total)) for s0 in range(0, total, step)]
+    if nsample <= SLOT_QUANTUM:
+        return full
+    distinct = flat_idx[:, 1:] != flat_idx[:, :1]
+    slot = torch.arange(2, nsample + 1, device=flat_idx.device)
+    last = (distinct * slot).amax(dim=1).clamp_min_(1)  # 1 + index of the last non-padding slot
+    lengths = torch.div(last + (SLOT_QUANTUM - 1), SLOT_QUANTUM, rounding_mode="floor") * SLOT_QUANTUM
+    lengths.clamp_max_(nsample)
+    if bool((lengths == nsample).all()):
+        return full
+    sorted_lengths, order = torch.sort(lengths, stable=True)
+    values, counts = torch.unique_consecutive(sorted_lengths, return_counts=True)
+    blocks: list[tuple[Tensor | None, int, int, int]] = []
+    start = 0
+    for k, count in zip(values.tolist(), counts.tolist()):
+        step = max(1, GROUP_BLOCK_ROWS // k)
+        blocks.extend(
+            (order, k, s0, min(s0 + step, start + count)) for s0 in range(start, start + count, step)
+        )
+        start += count
+    return blocks
 
 
 def _max(x: Tensor, dim: int) -> Tensor:

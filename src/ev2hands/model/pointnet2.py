@@ -66,6 +66,30 @@ def square_distance(src: Tensor, dst: Tensor) -> Tensor:
     return out
 
 
+class _PlanarDistance:
+    """Blocked :func:`square_distance` on planar ``(3, B, ·)`` copies into reused buffers (same IEEE ops,
+    so bit-identical to it): contiguous, vectorised rows and no allocation per block."""
+
+    def __init__(self, src: Tensor, dst: Tensor, max_elements: int) -> None:
+        self.src = src.detach().permute(2, 0, 1).contiguous()  # (3, B, S)
+        self.dst = dst.detach().permute(2, 0, 1).contiguous()  # (3, B, N)
+        self.acc = torch.empty(max_elements, dtype=src.dtype, device=src.device)
+        self.tmp = torch.empty_like(self.acc)
+
+    def __call__(self, b0: int, b1: int, s0: int, s1: int) -> Tensor:
+        """Squared distances ``(b1 − b0, s1 − s0, N)`` of centroids ``s0:s1`` of clouds ``b0:b1``."""
+        shape = (b1 - b0, s1 - s0, self.dst.shape[-1])
+        size = shape[0] * shape[1] * shape[2]
+        acc, tmp = self.acc[:size].view(shape), self.tmp[:size].view(shape)
+        for c in range(3):
+            out = acc if c == 0 else tmp
+            torch.sub(self.src[c, b0:b1, s0:s1, None], self.dst[c, b0:b1, None, :], out=out)
+            out.mul_(out)
+            if c:
+                acc.add_(tmp)
+        return acc
+
+
 def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
     """Farthest point sampling: indices ``(B, npoint)`` int64, starting from point 0 of every cloud.
 
@@ -77,29 +101,22 @@ def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
     if not isinstance(npoint, int) or not 1 <= npoint <= num:
         raise ValueError(f"npoint must be an int in 1..{num} (the number of points), got {npoint!r}")
     planar = xyz.detach().permute(2, 0, 1).contiguous()  # (3, B, N)
-    px, py, pz = planar[0], planar[1], planar[2]
     flat = planar.view(3, batch * num)
     offsets = torch.arange(batch, device=xyz.device) * num
-    out = torch.empty(npoint, batch, dtype=torch.long, device=xyz.device)
+    out = torch.zeros(npoint, batch, dtype=torch.long, device=xyz.device)
     dist = torch.full((batch, num), 1e10, dtype=xyz.dtype, device=xyz.device)
-    far = torch.zeros(batch, dtype=torch.long, device=xyz.device)
-    flat_idx = torch.empty_like(far)
-    cen = torch.empty(3, batch, dtype=xyz.dtype, device=xyz.device)
-    for i in range(npoint):
-        out[i] = far
-        if i == npoint - 1:
-            break
-        torch.add(far, offsets, out=flat_idx)
-        torch.index_select(flat, 1, flat_idx, out=cen)
-        c = cen.unsqueeze(-1)  # (3, B, 1)
-        dx = px - c[0]
-        d = dx.mul_(dx)
-        dy = py - c[1]
-        d.add_(dy.mul_(dy))
-        dz = pz - c[2]
-        d.add_(dz.mul_(dz))
+    flat_idx = torch.empty(batch, dtype=torch.long, device=xyz.device)
+    cen = torch.empty(3, batch, 1, dtype=xyz.dtype, device=xyz.device)
+    sq = torch.empty_like(planar)
+    d = torch.empty_like(dist)
+    for i in range(npoint - 1):
+        torch.add(out[i], offsets, out=flat_idx)
+        torch.index_select(flat, 1, flat_idx, out=cen.view(3, batch))
+        torch.sub(planar, cen, out=sq)
+        sq.mul_(sq)
+        torch.add(sq[0], sq[1], out=d).add_(sq[2])  # (dx·dx + dy·dy) + dz·dz
         torch.minimum(dist, d, out=dist)
-        torch.argmax(dist, dim=-1, out=far)
+        torch.argmax(dist, dim=-1, out=out[i + 1])
     return out.t().contiguous()
 
 
@@ -140,10 +157,18 @@ def _ball_block(d: Tensor, radius: float, nsample: int, out: Tensor) -> None:
         dense = dense[..., :nsample]
         out.copy_(torch.where(arange < count, dense, dense[..., :1]))
         return
-    keep = mask.logical_and_(rank <= nsample).view(-1)
-    flat = keep.nonzero().squeeze(1)  # flat (row·N + n), rows and n ascending
+    total = int(count.sum())
+    kept = int(count.clamp(max=nsample).sum())
+    if total > 2 * kept:  # mostly beyond the first K: drop those before compacting
+        flat = mask.logical_and_(rank <= nsample).view(-1).nonzero().squeeze(1)
+        slot = rank.view(-1)[flat].long() - 1
+    else:  # compact every in-ball point, then drop the few beyond K
+        flat = mask.view(-1).nonzero().squeeze(1)  # flat (row·N + n), rows and n ascending
+        slot = rank.view(-1)[flat].long() - 1
+        if total > kept:
+            inside = slot < nsample
+            flat, slot = flat[inside], slot[inside]
     row = torch.div(flat, num, rounding_mode="floor")
-    slot = rank.view(-1)[flat].long() - 1
     dense = torch.zeros(out.numel(), dtype=torch.long, device=d.device)
     dense[row * nsample + slot] = flat - row * num
     dense = dense.view(out.shape)
@@ -175,9 +200,10 @@ def ball_query_multi(xyz: Tensor, new_xyz: Tensor, specs: Sequence[tuple[int, fl
         r: torch.empty(batch, rows, k, dtype=torch.long, device=xyz.device) for r, (rows, k) in merged.items()
     }
     max_rows = max(rows for rows, _ in merged.values())
-    xyz_d, new_d = xyz.detach(), new_xyz.detach()
-    for b0, b1, s0, s1 in _blocks(batch, max_rows, num, xyz.device):
-        d = square_distance(new_d[b0:b1, s0:s1], xyz_d[b0:b1])
+    blocks = _blocks(batch, max_rows, num, xyz.device)
+    distance = _PlanarDistance(new_xyz, xyz, max((b1 - b0) * (s1 - s0) * num for b0, b1, s0, s1 in blocks))
+    for b0, b1, s0, s1 in blocks:
+        d = distance(b0, b1, s0, s1)
         for r, (rows, k) in merged.items():
             if s0 < rows:
                 e = min(s1, rows)
@@ -205,9 +231,11 @@ def three_nn(xyz1: Tensor, xyz2: Tensor) -> tuple[Tensor, Tensor]:
     k = min(3, xyz2.shape[1])
     dist = torch.empty(batch, num, k, dtype=xyz1.dtype, device=xyz1.device)
     idx = torch.empty(batch, num, k, dtype=torch.long, device=xyz1.device)
-    a, b = xyz1.detach(), xyz2.detach()
-    for b0, b1, s0, s1 in _blocks(batch, num, xyz2.shape[1], xyz1.device):
-        d = square_distance(a[b0:b1, s0:s1], b[b0:b1])
+    blocks = _blocks(batch, num, xyz2.shape[1], xyz1.device)
+    cols = xyz2.shape[1]
+    distance = _PlanarDistance(xyz1, xyz2, max((b1 - b0) * (s1 - s0) * cols for b0, b1, s0, s1 in blocks))
+    for b0, b1, s0, s1 in blocks:
+        d = distance(b0, b1, s0, s1)
         for i in range(k):
             j = d.argmin(dim=-1, keepdim=True)
             dist[b0:b1, s0:s1, i : i + 1] = d.gather(-1, j)
