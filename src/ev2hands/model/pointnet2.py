@@ -11,7 +11,7 @@ All point sets are channels-last: coordinates ``(B, N, 3)`` in the normalised (x
   cumulative count over the in-ball mask on cache-sized blocks instead of a full sort.
 * :func:`index_points` — grouping by advanced indexing.
 * :func:`three_nn` / :func:`three_interpolate` — 3-NN inverse squared-distance interpolation (feature
-  propagation) by three first-occurrence ``argmin`` passes instead of a full sort.
+  propagation) by three first-occurrence ``min`` passes instead of a full sort.
 
 Squared distances are always ``(dx·dx + dy·dy) + dz·dz`` of coordinate differences (:func:`square_distance`):
 exact and non-negative, and bit-identical however the work is blocked, which is what makes the fast ops
@@ -107,16 +107,20 @@ def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
     dist = torch.full((batch, num), 1e10, dtype=xyz.dtype, device=xyz.device)
     flat_idx = torch.empty(batch, dtype=torch.long, device=xyz.device)
     cen = torch.empty(3, batch, 1, dtype=xyz.dtype, device=xyz.device)
+    cen_rows = cen.view(3, batch)
     sq = torch.empty_like(planar)
     d = torch.empty_like(dist)
+    farthest = torch.empty_like(dist[:, 0])
+    sq_x, sq_y, sq_z = sq.unbind(0)
+    rows = out.unbind(0)
     for i in range(npoint - 1):
-        torch.add(out[i], offsets, out=flat_idx)
-        torch.index_select(flat, 1, flat_idx, out=cen.view(3, batch))
+        torch.add(rows[i], offsets, out=flat_idx)
+        torch.index_select(flat, 1, flat_idx, out=cen_rows)
         torch.sub(planar, cen, out=sq)
         sq.mul_(sq)
-        torch.add(sq[0], sq[1], out=d).add_(sq[2])  # (dx·dx + dy·dy) + dz·dz
+        torch.add(sq_x, sq_y, out=d).add_(sq_z)  # (dx·dx + dy·dy) + dz·dz
         torch.minimum(dist, d, out=dist)
-        torch.argmax(dist, dim=-1, out=out[i + 1])
+        torch.max(dist, dim=-1, out=(farthest, rows[i + 1]))  # first index on ties
     return out.t().contiguous()
 
 
@@ -223,7 +227,7 @@ def three_nn(xyz1: Tensor, xyz2: Tensor) -> tuple[Tensor, Tensor]:
     """The 3 nearest points of ``xyz2 (B, S, 3)`` for each point of ``xyz1 (B, N, 3)``.
 
     Returns squared distances and indices ``(B, N, k)``, ``k = min(3, S)``, nearest first (ties: lowest
-    index first), by ``k`` first-occurrence ``argmin`` passes over cache-sized distance blocks.
+    index first), by ``k`` first-occurrence ``min`` passes over cache-sized distance blocks.
     """
     _check_xyz("xyz1", xyz1)
     _check_xyz("xyz2", xyz2)
@@ -237,8 +241,8 @@ def three_nn(xyz1: Tensor, xyz2: Tensor) -> tuple[Tensor, Tensor]:
     for b0, b1, s0, s1 in blocks:
         d = distance(b0, b1, s0, s1)
         for i in range(k):
-            j = d.argmin(dim=-1, keepdim=True)
-            dist[b0:b1, s0:s1, i : i + 1] = d.gather(-1, j)
+            value, j = d.min(dim=-1, keepdim=True)  # first occurrence; ~2.5x faster than argmin on CPU
+            dist[b0:b1, s0:s1, i : i + 1] = value
             idx[b0:b1, s0:s1, i : i + 1] = j
             if i < k - 1:
                 d.scatter_(-1, j, float("inf"))
