@@ -77,3 +77,49 @@ def test_fused_set_abstraction_equals_plain_on_a_sparse_cloud(narrow: bool) -> N
         fused = sa(xyz, feats, new_xyz, groups, fused=True)
         plain = sa(xyz, feats, new_xyz, groups, fused=False)
     torch.testing.assert_close(fused, plain, atol=1e-5, rtol=1e-5)
+
+
+def _randomize_bn(module: torch.nn.Module) -> None:
+    gen = torch.Generator().manual_seed(7)
+    for m in module.modules():
+        if isinstance(m, torch.nn.BatchNorm1d):
+            n = m.num_features
+            m.running_mean.copy_(torch.rand(n, generator=gen) * 0.2 - 0.1)
+            m.running_var.copy_(torch.rand(n, generator=gen) + 0.5)
+            m.weight.data.copy_(torch.rand(n, generator=gen) + 0.5)
+            m.bias.data.copy_(torch.rand(n, generator=gen) * 0.2 - 0.1)
+
+
+@pytest.mark.parametrize("with_fine", [True, False], ids=["points1", "no_points1"])
+def test_fused_feature_propagation_blocks_equal_plain(with_fine: bool) -> None:
+    torch.manual_seed(0)
+    in1 = 24 if with_fine else 0
+    fp = layers.FeaturePropagation(in1, 40, (32, 48))
+    _randomize_bn(fp)
+    fp.eval()
+    gen = torch.Generator().manual_seed(1)
+    batch, num, coarse = 3, 4000, 200
+    assert batch * num > 2 * layers.ROW_BLOCK_ELEMENTS // 48  # several blocks of fine points
+    xyz1 = torch.rand(batch, num, 3, generator=gen) * 2 - 1
+    xyz2 = xyz1[:, :coarse].clone()
+    points1 = torch.randn(batch, num, in1, generator=gen) if with_fine else None
+    points2 = torch.randn(batch, coarse, 40, generator=gen)
+    with torch.no_grad():
+        fused = fp(xyz1, xyz2, points1, points2, fused=True)
+        plain = fp(xyz1, xyz2, points1, points2, fused=False)
+    assert fused.shape == (batch, num, 48)
+    torch.testing.assert_close(fused, plain, atol=1e-5, rtol=1e-5)
+    assert plain.std() > 0.1
+
+
+def test_fused_row_blocked_mlps_equal_plain() -> None:
+    torch.manual_seed(0)
+    shared = layers.SharedMLP(16, (32, 24))
+    head = layers.MLPHead(16, [32], 5, final_bn=True)
+    for module in (shared, head):
+        _randomize_bn(module)
+        module.eval()
+    x = torch.randn(2, layers.ROW_BLOCK_ELEMENTS // 32 + 1234, 16)  # several row blocks and a partial one
+    with torch.no_grad():
+        torch.testing.assert_close(shared(x, fused=True), shared(x), atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(head(x, fused=True), head(x), atol=1e-5, rtol=1e-5)

@@ -26,7 +26,7 @@ in bfloat16).
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
@@ -41,8 +41,9 @@ __all__ = ["FeaturePropagation", "MLPHead", "PointwiseLayer", "SetAbstraction", 
 #: ``CUDA_GROUP_BLOCK_ROWS`` (fewer kernel launches).
 GROUP_BLOCK_ROWS = 2048
 CUDA_GROUP_BLOCK_ROWS = 1 << 21
-#: Rows of one block of a fused per-point MLP on CPU (its hidden activations stay in cache).
-ROW_BLOCK = 4096
+#: Activations (rows × widest layer) of one block of a fused per-point MLP or feature propagation on CPU
+#: (1 MiB of float32: the block's activations stay in cache).
+ROW_BLOCK_ELEMENTS = 1 << 18
 #: Neighbour slots are skipped in multiples of this (padding after a ball's last point, CPU fused path).
 SLOT_QUANTUM = 8
 #: Whether the fused path also gathers raw inputs for narrow layers (else: per-point first layer).
@@ -107,7 +108,7 @@ class SharedMLP(nn.Module):
 
     def forward(self, x: Tensor, fused: bool = False, start: int = 0) -> Tensor:
         """Layers ``start..`` on rows ``(..., C)``; ``fused``: folded BN, in-place ReLU (no autograd), in
-        blocks of :data:`ROW_BLOCK` rows on CPU."""
+        row blocks on CPU (:data:`ROW_BLOCK_ELEMENTS`)."""
         layers = self.layers[start:]
         if not fused:
             for layer in layers:
@@ -115,14 +116,7 @@ class SharedMLP(nn.Module):
             return x
         if not layers:
             return x
-        folded = [layer.folded() for layer in layers]
-
-        def chain(h: Tensor) -> Tensor:
-            for w, b in folded:
-                h = torch.addmm(b, h, w.t()).relu_()
-            return h
-
-        return _row_blocked(chain, x)
+        return _row_blocked([(*layer.folded(), True) for layer in layers], x)
 
 
 class MLPHead(nn.Module):
@@ -156,38 +150,49 @@ class MLPHead(nn.Module):
             return self.layers[-1](x).view(*shape[:-1], -1)
         scale: Tensor | None = None
         shift: Tensor | None = None
-        folded: list[tuple[Tensor, Tensor]] = []
+        folded: list[tuple[Tensor, Tensor, bool]] = []
         for layer in self.layers[:-1]:
             w, b = layer.linear.weight, layer.linear.bias
             if scale is not None and shift is not None:
                 w, b = w * scale, b + w @ shift
-            folded.append((w, b))
+            folded.append((w, b, True))
             scale, shift = _bn_affine(layer.bn) if layer.bn is not None else (None, None)
         w_last, b_last = self.layers[-1].folded()
         if scale is not None and shift is not None:
             w_last, b_last = w_last * scale, b_last + w_last @ shift
-
-        def chain(h: Tensor) -> Tensor:
-            for w, b in folded:
-                h = torch.addmm(b, h, w.t()).relu_()
-            return torch.addmm(b_last, h, w_last.t())
-
-        return _row_blocked(chain, x).view(*shape[:-1], -1)
+        folded.append((w_last, b_last, False))
+        return _row_blocked(folded, x).view(*shape[:-1], -1)
 
 
-def _row_blocked(chain: Callable[[Tensor], Tensor], x: Tensor) -> Tensor:
-    """``chain`` (a row-wise map) on ``x (..., C)``, in blocks of :data:`ROW_BLOCK` rows on CPU (the hidden
-    activations stay in cache), in one go on CUDA or for few rows."""
+def _row_blocked(layers: Sequence[tuple[Tensor, Tensor, bool]], x: Tensor) -> Tensor:
+    """Linear layers ``(weight, bias, relu)`` on the rows of ``x (..., C)``; on CPU in blocks of about
+    :data:`ROW_BLOCK_ELEMENTS` activations of the widest layer (they stay in cache), the last layer written
+    straight into the output; on CUDA in one go."""
     shape = x.shape
     x = x.reshape(-1, shape[-1])
     rows = x.shape[0]
-    if x.device.type == "cuda" or rows <= ROW_BLOCK:
+    width = max(w.shape[0] for w, _, _ in layers)
+    step = max(256, ROW_BLOCK_ELEMENTS // width)
+
+    def chain(h: Tensor, out: Tensor | None = None) -> Tensor:
+        for i, (w, b, relu) in enumerate(layers):
+            last = i == len(layers) - 1
+            h = torch.addmm(b, h, w.t(), out=out) if last and out is not None else torch.addmm(b, h, w.t())
+            if relu:
+                h.relu_()
+        return h
+
+    if x.device.type == "cuda" or rows <= step:
         return chain(x).view(*shape[:-1], -1)
-    first = chain(x[:ROW_BLOCK])
+    autocast = torch.is_autocast_enabled(x.device.type)
+    first = chain(x[:step])
     out = torch.empty(rows, first.shape[-1], dtype=first.dtype, device=x.device)
-    out[:ROW_BLOCK] = first
-    for r0 in range(ROW_BLOCK, rows, ROW_BLOCK):
-        out[r0 : r0 + ROW_BLOCK] = chain(x[r0 : r0 + ROW_BLOCK])
+    out[:step] = first
+    for r0 in range(step, rows, step):
+        if autocast:  # out= is not an autocast argument
+            out[r0 : r0 + step] = chain(x[r0 : r0 + step])
+        else:
+            chain(x[r0 : r0 + step], out[r0 : r0 + step])
     return out.view(*shape[:-1], -1)
 
 
@@ -390,6 +395,9 @@ class FeaturePropagation(nn.Module):
         with _fp32(xyz1.device):
             w = w.float()
             coarse = F.linear(points2.float(), w[:, self.in1 :])  # (B, S, C')
+            if fused and xyz1.device.type != "cuda" and points2.shape[1] > 1:
+                dist, idx = three_nn(xyz1, xyz2)
+                return self._fused_blocks(coarse, idx, interpolation_weights(dist), points1, w, b.float())
             if points2.shape[1] == 1:
                 h = coarse.expand(batch, num, coarse.shape[-1])
             else:
@@ -405,6 +413,40 @@ class FeaturePropagation(nn.Module):
                 h = first.bn(h.reshape(-1, h.shape[-1])).view(h.shape)
             h = F.relu(h)
         return self.mlp(h, fused=fused, start=1)
+
+    def _fused_blocks(
+        self, coarse: Tensor, idx: Tensor, weight: Tensor, points1: Tensor | None, w: Tensor, b: Tensor
+    ) -> Tensor:
+        """Fused CPU path, a block of fine points at a time (:data:`ROW_BLOCK_ELEMENTS`): interpolation of
+        the projected coarse features ``(B,S,C')`` at ``idx``/``weight (B,N,k)``, bias, fine features'
+        projection, ReLU and the remaining layers, without materialising any ``(B,N,C')`` intermediate."""
+        batch, num, k = idx.shape
+        device = coarse.device
+        coarse_rows = coarse.reshape(-1, coarse.shape[-1])
+        flat_idx = (idx + torch.arange(batch, device=device).view(-1, 1, 1) * coarse.shape[1]).view(-1, k)
+        weight_rows = weight.reshape(-1, k)
+        w_fine = w[:, : self.in1]
+        fine_rows = points1.reshape(batch * num, -1) if points1 is not None else None
+        rest = [layer.folded() for layer in self.mlp.layers[1:]]
+        step = max(256, ROW_BLOCK_ELEMENTS // max(layer.linear.out_features for layer in self.mlp.layers))
+        out: Tensor | None = None
+        for r0 in range(0, batch * num, step):
+            r1 = min(r0 + step, batch * num)
+            with _fp32(device):
+                h = coarse_rows.index_select(0, flat_idx[r0:r1, 0]).mul_(weight_rows[r0:r1, 0:1])
+                for j in range(1, k):
+                    h.addcmul_(coarse_rows.index_select(0, flat_idx[r0:r1, j]), weight_rows[r0:r1, j : j + 1])
+                h.add_(b)
+                if fine_rows is not None:
+                    h = torch.addmm(h, fine_rows[r0:r1].float(), w_fine.t())
+                h.relu_()
+            for wl, bl in rest:
+                h = torch.addmm(bl, h, wl.t()).relu_()
+            if out is None:
+                out = torch.empty(batch * num, h.shape[-1], dtype=h.dtype, device=device)
+            out[r0:r1] = h
+        assert out is not None
+        return out.view(batch, num, -1)
 
 
 def _interpolate(coarse: Tensor, idx: Tensor, weight: Tensor) -> Tensor:
