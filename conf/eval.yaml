@@ -1,6 +1,8 @@
 # Re-test a checkpoint into the same run files (metrics.json, test_predictions.npz, PCK curves):
 #   python -m ev2hands.evaluate ckpt_path=RUN/checkpoints/best.ckpt [data=real data.root=DIR]
-# The representation, network and loss come from the checkpoint; data and trainer from here.
+# The representation, network and loss come from the checkpoint; data and trainer from here. The test
+# windows (data.window, count, window_us, ...) are the checkpoint's run's, for the same datamodule, unless
+# given on the command line or data_windows=config.
 defaults:
   - _self_
   - paths: default
@@ -14,6 +16,7 @@ name: eval
 seed: 0
 ckpt_path: ???
 output_dir: null      # where the files go; null: <the checkpoint's run dir>/eval
+data_windows: checkpoint  # checkpoint | config: whose windowing the test split is cut with
 
 hydra:
   run:

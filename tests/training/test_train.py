@@ -195,6 +195,34 @@ def test_evaluate_retests_a_checkpoint_into_the_same_files(compose_train, train_
     assert "baseline/r_auc" in saved  # synthetic data: the mean-pose baseline is evaluated too
 
 
+def test_evaluate_uses_the_checkpoints_test_windows_unless_told(
+    compose_train, train_dataset, tmp_path
+) -> None:
+    from ev2hands.training.run import evaluate
+
+    run = tmp_path / "r"
+    train(compose_train(f"data.root={train_dataset}", "data.window=count", "data.count=512",
+                        "trainer.max_steps=1", "test=false", output=run))  # fmt: skip
+    ckpt = run / "checkpoints" / "last.ckpt"
+    recorded = torch.load(ckpt, weights_only=True)["hyper_parameters"]["run"]["data_windows"]
+    assert recorded["window"] == "count" and recorded["count"] == 512
+
+    def windows(*extra: str) -> float:
+        overrides = (f"data.root={train_dataset}", f"ckpt_path={ckpt}", f"output_dir={tmp_path}/e")
+        cfg = compose_train(
+            *overrides, "trainer.enable_progress_bar=false", *extra, config="eval", fast=False
+        )
+        return evaluate(cfg)["test/num_windows"]
+
+    from_checkpoint = windows()
+    composed = windows("data_windows=config")  # eval's data group: 2 ms time windows
+    assert from_checkpoint != composed
+    assert windows("data.window=time") == composed  # a command-line key wins over the checkpoint
+    assert windows("data.count=1024") != from_checkpoint  # count windows still, but of 1,024 events
+    with pytest.raises(ValueError, match="data_windows must be one of"):
+        windows("data_windows=both")
+
+
 @pytest.mark.slow
 def test_logger_many_writes_csv_tensorboard_and_offline_wandb(
     compose_train, train_dataset, tmp_path, monkeypatch

@@ -33,6 +33,36 @@ __all__ = ["evaluate", "resolve_output_dir", "train", "write_run_files"]
 log = logging.getLogger("ev2hands")
 
 SWITCHES = ("representation", "attention", "seg", "ial", "finetune")
+#: The data keys that decide which windows a split is cut into; recorded in the checkpoint
+#: (``run.data_windows``) so that ``ev2hands.evaluate`` re-tests on the windows the run was tested on.
+WINDOW_KEYS = ("window", "window_us", "stride_us", "min_events", "count", "count_stride")
+DATA_WINDOWS = ("checkpoint", "config")
+
+
+def data_windowing(data: Any) -> dict[str, Any]:
+    """The datamodule target and windowing keys (:data:`WINDOW_KEYS`) of a ``data`` config node."""
+    node = _container(data)
+    return {"target": node.get("_target_"), **{k: node[k] for k in WINDOW_KEYS if k in node}}
+
+
+def _command_line_data_keys(cfg: DictConfig) -> set[str]:
+    """``data.<key>`` names set on the command line (Hydra's task overrides), e.g. ``{"window"}``."""
+    overrides: Any = None
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        if HydraConfig.initialized():
+            overrides = list(HydraConfig.get().overrides.task)
+    except ImportError:  # pragma: no cover - hydra is a dependency
+        pass
+    if overrides is None:
+        overrides = OmegaConf.select(cfg, "hydra.overrides.task", default=None) or []
+    keys = set()
+    for item in overrides:
+        name = str(item).split("=", 1)[0].lstrip("+~")
+        if name.startswith("data."):
+            keys.add(name.split(".", 2)[1])
+    return keys
 
 
 def resolve_output_dir(cfg: DictConfig) -> Path:
@@ -83,7 +113,9 @@ def build_module(cfg: DictConfig, camera: Mapping[str, Any] | None) -> Any:
     from .module import Ev2HandsModule
 
     model = cfg.model
-    run_info = {"name": str(cfg.name), **{k: str(cfg[k].name) for k in SWITCHES if k in cfg}}
+    run_info: dict[str, Any] = {"name": str(cfg.name), **{k: str(cfg[k].name) for k in SWITCHES if k in cfg}}
+    if "data" in cfg:
+        run_info["data_windows"] = data_windowing(cfg.data)
     net = dict(_container(model.net))
     if net.get("name") == "lnes":
         net.pop("attention", None)  # the LNES CNN has no segmentation and so no attention
@@ -265,11 +297,38 @@ def _write_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
     atomic_write(path, write)
 
 
+def _apply_checkpoint_windows(
+    cfg: DictConfig, data_cfg: dict[str, Any], hparams: Mapping[str, Any], checkpoint_path: Path
+) -> None:
+    """``data_windows=checkpoint`` (default): the windowing the run was tested with replaces the data
+    group's, for the same datamodule and except keys given on the command line; ``config``: the data
+    group's as composed."""
+    mode = str(cfg.get("data_windows", "checkpoint"))
+    if mode not in DATA_WINDOWS:
+        raise ValueError(f"data_windows must be one of {list(DATA_WINDOWS)}, got {mode!r}")
+    recorded = (hparams.get("run") or {}).get("data_windows")
+    if mode != "checkpoint" or not isinstance(recorded, Mapping):
+        return
+    if recorded.get("target") != data_cfg.get("_target_"):
+        log.info("evaluate: %s was tested on %s, not %s: the data group's windows are used",
+                 checkpoint_path, recorded.get("target"), data_cfg.get("_target_"))  # fmt: skip
+        return
+    explicit = _command_line_data_keys(cfg)
+    applied = {k: recorded[k] for k in WINDOW_KEYS if k in recorded and k in data_cfg and k not in explicit}
+    data_cfg.update(applied)
+    if applied:
+        log.info(
+            "evaluate: the checkpoint's test windows %s (data_windows=config: the data group's)", applied
+        )
+
+
 def evaluate(cfg: DictConfig) -> dict[str, float]:
     """Re-test ``cfg.ckpt_path`` on ``cfg.data``'s test split into ``metrics.json`` and predictions.
 
     The network and its representation come from the checkpoint (``cfg.representation`` is replaced by the
-    checkpoint's, so the data is encoded the way the network was trained).
+    checkpoint's, so the data is encoded the way the network was trained), and so do the test windows
+    (``data.window``, ``count``, ...: see :data:`WINDOW_KEYS`) unless ``data_windows=config`` or the key is
+    given on the command line.
     """
     from hydra.utils import instantiate
 
@@ -289,6 +348,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
         data_cfg["representation"] = representation["name"]
     if representation.get("name") == "lnes" and "window_us" in representation:
         data_cfg["lnes_window_us"] = representation["window_us"]
+    _apply_checkpoint_windows(cfg, data_cfg, hparams, checkpoint_path)
     data_node = OmegaConf.create(data_cfg)
     data_node._set_parent(cfg)  # interpolations such as ${seed} still resolve against the root
     datamodule = instantiate(data_node)
