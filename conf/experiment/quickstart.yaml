@@ -4,9 +4,9 @@
 # * windows of 2,048 consecutive events (the official Ev2Hands-S windowing): 2 ms windows of a slow
 #   moment hold almost no hand events (a third of them < 100);
 # * validation on 400 windows spread over the whole val split, with the mean-pose baseline logged beside;
-# * the joint terms lead (the root-relative one most) and the MANO parameter terms are off: at this step count the parameter l2 terms
-#   (λ_MANO = 10) pull the outputs to the parameters' means and the network stays below the mean-pose
-#   baseline (measured in docs/benchmarks.md).
+# * the joint terms lead (the root-relative one most) and the MANO parameter terms are off: at this step
+#   count the parameter l2 terms (λ_MANO = 10) pull the outputs to the parameters' means and the network
+#   stays below the mean-pose baseline (measured in docs/benchmarks.md).
 defaults:
   - override /representation: ec
   - override /attention: feature_wise
