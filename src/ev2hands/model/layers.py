@@ -26,7 +26,7 @@ in bfloat16).
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -165,14 +165,25 @@ class MLPHead(nn.Module):
 
 
 def _row_blocked(layers: Sequence[tuple[Tensor, Tensor, bool]], x: Tensor) -> Tensor:
-    """Linear layers ``(weight, bias, relu)`` on the rows of ``x (..., C)``; on CPU in blocks of about
-    :data:`ROW_BLOCK_ELEMENTS` activations of the widest layer (they stay in cache), the last layer written
-    straight into the output; on CUDA in one go."""
+    """Linear layers ``(weight, bias, relu)`` on the rows of ``x (..., C)`` (see :func:`_blocked_rows`)."""
     shape = x.shape
-    x = x.reshape(-1, shape[-1])
-    rows = x.shape[0]
+    rows = x.reshape(-1, shape[-1])
     width = max(w.shape[0] for w, _, _ in layers)
-    step = max(256, ROW_BLOCK_ELEMENTS // width)
+    out = _blocked_rows(layers, rows.shape[0], lambda r0, r1: rows[r0:r1], width, x.device)
+    return out.view(*shape[:-1], -1)
+
+
+def _blocked_rows(
+    layers: Sequence[tuple[Tensor, Tensor, bool]],
+    rows: int,
+    block_input: Callable[[int, int], Tensor],
+    width: int,
+    device: torch.device,
+) -> Tensor:
+    """``(rows, C')``: linear layers ``(weight, bias, relu)`` on ``block_input(r0, r1)`` (the input rows
+    ``r0:r1``). On CPU in blocks of about :data:`ROW_BLOCK_ELEMENTS` activations of ``width`` channels
+    (they stay in cache), the last layer written straight into the output; on CUDA in one go."""
+    step = rows if device.type == "cuda" else max(256, ROW_BLOCK_ELEMENTS // width)
 
     def chain(h: Tensor, out: Tensor | None = None) -> Tensor:
         for i, (w, b, relu) in enumerate(layers):
@@ -180,20 +191,23 @@ def _row_blocked(layers: Sequence[tuple[Tensor, Tensor, bool]], x: Tensor) -> Te
             h = torch.addmm(b, h, w.t(), out=out) if last and out is not None else torch.addmm(b, h, w.t())
             if relu:
                 h.relu_()
+        if out is not None and not layers:
+            out.copy_(h)
         return h
 
-    if x.device.type == "cuda" or rows <= step:
-        return chain(x).view(*shape[:-1], -1)
-    autocast = torch.is_autocast_enabled(x.device.type)
-    first = chain(x[:step])
-    out = torch.empty(rows, first.shape[-1], dtype=first.dtype, device=x.device)
+    first = chain(block_input(0, min(step, rows)))
+    if rows <= step:
+        return first
+    autocast = torch.is_autocast_enabled(device.type)
+    out = torch.empty(rows, first.shape[-1], dtype=first.dtype, device=device)
     out[:step] = first
     for r0 in range(step, rows, step):
+        r1 = min(r0 + step, rows)
         if autocast:  # out= is not an autocast argument
-            out[r0 : r0 + step] = chain(x[r0 : r0 + step])
+            out[r0:r1] = chain(block_input(r0, r1))
         else:
-            chain(x[r0 : r0 + step], out[r0 : r0 + step])
-    return out.view(*shape[:-1], -1)
+            chain(block_input(r0, r1), out[r0:r1])
+    return out
 
 
 def _bn_affine(bn: nn.BatchNorm1d) -> tuple[Tensor, Tensor]:
@@ -427,11 +441,9 @@ class FeaturePropagation(nn.Module):
         weight_rows = weight.reshape(-1, k)
         w_fine = w[:, : self.in1]
         fine_rows = points1.reshape(batch * num, -1) if points1 is not None else None
-        rest = [layer.folded() for layer in self.mlp.layers[1:]]
-        step = max(256, ROW_BLOCK_ELEMENTS // max(layer.linear.out_features for layer in self.mlp.layers))
-        out: Tensor | None = None
-        for r0 in range(0, batch * num, step):
-            r1 = min(r0 + step, batch * num)
+        rest = [(*layer.folded(), True) for layer in self.mlp.layers[1:]]
+
+        def block_input(r0: int, r1: int) -> Tensor:
             with _fp32(device):
                 h = coarse_rows.index_select(0, flat_idx[r0:r1, 0]).mul_(weight_rows[r0:r1, 0:1])
                 for j in range(1, k):
@@ -439,13 +451,10 @@ class FeaturePropagation(nn.Module):
                 h.add_(b)
                 if fine_rows is not None:
                     h = torch.addmm(h, fine_rows[r0:r1].float(), w_fine.t())
-                h.relu_()
-            for wl, bl in rest:
-                h = torch.addmm(bl, h, wl.t()).relu_()
-            if out is None:
-                out = torch.empty(batch * num, h.shape[-1], dtype=h.dtype, device=device)
-            out[r0:r1] = h
-        assert out is not None
+                return h.relu_()
+
+        width = max(layer.linear.out_features for layer in self.mlp.layers)
+        out = _blocked_rows(rest, batch * num, block_input, width, device)
         return out.view(batch, num, -1)
 
 

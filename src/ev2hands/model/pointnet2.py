@@ -164,14 +164,12 @@ def _ball_block(d: Tensor, radius: float, nsample: int, out: Tensor) -> None:
     total = int(count.sum())
     kept = int(count.clamp(max=nsample).sum())
     if total > 2 * kept:  # mostly beyond the first K: drop those before compacting
-        flat = mask.logical_and_(rank <= nsample).view(-1).nonzero().squeeze(1)
-        slot = rank.view(-1)[flat].long() - 1
-    else:  # compact every in-ball point, then drop the few beyond K
-        flat = mask.view(-1).nonzero().squeeze(1)  # flat (row·N + n), rows and n ascending
-        slot = rank.view(-1)[flat].long() - 1
-        if total > kept:
-            inside = slot < nsample
-            flat, slot = flat[inside], slot[inside]
+        mask.logical_and_(rank <= nsample)
+    flat = mask.view(-1).nonzero().squeeze(1)  # flat (row·N + n), rows and n ascending
+    slot = rank.view(-1)[flat].long() - 1
+    if kept < total <= 2 * kept:  # every in-ball point compacted: drop the few beyond K
+        inside = slot < nsample
+        flat, slot = flat[inside], slot[inside]
     row = torch.div(flat, num, rounding_mode="floor")
     dense = torch.zeros(out.numel(), dtype=torch.long, device=d.device)
     dense[row * nsample + slot] = flat - row * num

@@ -47,15 +47,11 @@ def data_windowing(data: Any) -> dict[str, Any]:
 
 def _command_line_data_keys(cfg: DictConfig) -> set[str]:
     """``data.<key>`` names set on the command line (Hydra's task overrides), e.g. ``{"window"}``."""
-    overrides: Any = None
-    try:
-        from hydra.core.hydra_config import HydraConfig
+    from hydra.core.hydra_config import HydraConfig
 
-        if HydraConfig.initialized():
-            overrides = list(HydraConfig.get().overrides.task)
-    except ImportError:  # pragma: no cover - hydra is a dependency
-        pass
-    if overrides is None:
+    if HydraConfig.initialized():
+        overrides = list(HydraConfig.get().overrides.task)
+    else:
         overrides = OmegaConf.select(cfg, "hydra.overrides.task", default=None) or []
     keys = set()
     for item in overrides:
