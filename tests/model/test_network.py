@@ -115,6 +115,20 @@ def test_attention_shapes_and_softmax_axis() -> None:
     assert Ev2HandsNet(attention="none").regressors[0].sa.in_channels == 256
 
 
+def test_factored_attention_equals_attention_on_the_formed_query() -> None:
+    torch.manual_seed(1)
+    hidden, keys, values = torch.randn(2, 60, 24), torch.randn(2, 60, 4), torch.randn(2, 60, 16)
+    weight, bias = torch.randn(16, 24), torch.randn(16)
+    attention = FeatureWiseAttention()
+    hand, attn = attention(hidden @ weight.t() + bias, keys, values)
+    hand_f, attn_f = attention.forward_factored(hidden, weight, bias, keys, values)
+    torch.testing.assert_close(attn_f, attn)
+    torch.testing.assert_close(hand_f, hand)
+    # The query bias matters through Σ_n keys (a factoring that dropped it would differ).
+    _, no_bias = attention.forward_factored(hidden, weight, torch.zeros(16), keys, values)
+    assert not torch.allclose(no_bias, attn)
+
+
 def _conv_bn(c_in: int, widths: list[int]) -> int:
     total = 0
     for c_out in widths:

@@ -1,4 +1,5 @@
-"""PointNet++ ops: the fast versions equal the straightforward references exactly."""
+"""PointNet++ ops: the fast versions (numba kernels and blocked torch ops) equal the straightforward
+references exactly."""
 
 from __future__ import annotations
 
@@ -22,6 +23,13 @@ from ev2hands.model.reference import (
     reference_index_points,
     reference_three_nn,
 )
+
+
+@pytest.fixture(autouse=True, params=["numba", "torch"])
+def point_ops(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Every test runs on both CPU backends: the numba kernels and the blocked torch ops (CUDA's)."""
+    monkeypatch.setattr(pointnet2, "NUMBA_POINT_OPS", request.param == "numba")
+    return request.param
 
 
 def _cloud(batch: int, num: int, seed: int = 0, duplicates: bool = True) -> torch.Tensor:
@@ -144,3 +152,43 @@ def test_ops_cuda_match_cpu() -> None:
             ball_query(radius, nsample, xyz.cuda(), centroids.cuda()).cpu(),
             ball_query(radius, nsample, xyz, centroids),
         )
+
+
+def _grid_cloud(batch: int, num: int, seed: int) -> torch.Tensor:
+    """Coordinates on a 0.1 grid: many equal distances and points exactly on a ball's border."""
+    gen = torch.Generator().manual_seed(seed)
+    return torch.randint(-10, 11, (batch, num, 3), generator=gen).float() / 10
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_numba_kernels_equal_torch_ops_on_ties_and_borders(
+    threads: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    torch.set_num_threads(threads)  # the kernels split their rows over this many workers
+    xyz = _grid_cloud(3, 700, seed=8)
+    specs = [(200, 0.1, 16), (200, 0.2, 32), (200, 0.3, 64), (50, 0.5, 128), (50, 2.0, 8)]
+
+    def run() -> tuple[torch.Tensor, list[torch.Tensor], tuple[torch.Tensor, torch.Tensor]]:
+        fps = farthest_point_sample(xyz, 200)
+        centroids = index_points(xyz, fps)
+        return fps, ball_query_multi(xyz, centroids, specs), three_nn(xyz, centroids[:, :50])
+
+    monkeypatch.setattr(pointnet2, "NUMBA_POINT_OPS", True)
+    fps, groups, (dist, idx) = run()
+    monkeypatch.setattr(pointnet2, "NUMBA_POINT_OPS", False)
+    fps_t, groups_t, (dist_t, idx_t) = run()
+    assert torch.equal(fps, fps_t)
+    assert torch.equal(fps, reference_farthest_point_sample(xyz, 200))
+    assert all(torch.equal(g, t) for g, t in zip(groups, groups_t))
+    on_border = (square_distance(index_points(xyz, fps), xyz) == torch.tensor(0.3 * 0.3)).sum()
+    assert on_border > 0  # the d² = r² case is exercised (inside, as d² ≤ r²)
+    assert torch.equal(idx, idx_t) and torch.equal(dist, dist_t)
+
+
+def test_run_split_covers_every_row_once() -> None:
+    from ev2hands.model._point_kernels import run_split
+
+    for total, workers, min_rows in [(10, 3, 1), (5, 8, 1), (100, 2, 64), (0, 2, 1), (7, 1, 1)]:
+        seen: list[int] = []
+        run_split(lambda r0, r1, seen=seen: seen.extend(range(r0, r1)), total, workers, min_rows)
+        assert sorted(seen) == list(range(total))

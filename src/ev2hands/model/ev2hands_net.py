@@ -93,9 +93,26 @@ class FeatureWiseAttention(nn.Module):
     """
 
     def forward(self, query: Tensor, keys: Tensor, values: Tensor) -> tuple[Tensor, Tensor]:
-        d_s = keys.shape[-1]
-        scores = torch.bmm(keys.transpose(1, 2), query) / (d_s**0.5)  # (B, d_s, D)
-        attn = torch.softmax(scores.float(), dim=1).to(values.dtype)
+        scores = torch.bmm(keys.transpose(1, 2), query)  # (B, d_s, D)
+        return self._attend(scores, keys.shape[-1], values)
+
+    def forward_factored(
+        self, hidden: Tensor, weight: Tensor, bias: Tensor, keys: Tensor, values: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        """:meth:`forward` with ``query = hidden @ weight.T + bias`` never formed: ``Sᵀ Q = (Sᵀ hidden) Wᵀ
+        + (Sᵀ 1) bᵀ`` (exact algebra; the ``N × D × D`` product of the query's last layer is skipped).
+
+        ``hidden (B,N,D_h)``, ``weight (D, D_h)``, ``bias (D,)``, ``keys (B,N,d_s)``, ``values (B,N,D)``.
+        """
+        keys_t = keys.transpose(1, 2)  # (B, d_s, N)
+        reduced = torch.bmm(keys_t, hidden.to(keys.dtype))  # (B, d_s, D_h)
+        scores = torch.matmul(reduced, weight.t().to(reduced.dtype))
+        scores = scores + keys_t.sum(-1, keepdim=True) * bias.to(scores.dtype)
+        return self._attend(scores, keys.shape[-1], values)
+
+    @staticmethod
+    def _attend(scores: Tensor, d_s: int, values: Tensor) -> tuple[Tensor, Tensor]:
+        attn = torch.softmax(scores.float() / (d_s**0.5), dim=1).to(values.dtype)
         return torch.bmm(values, attn.transpose(1, 2)), attn
 
 
@@ -286,7 +303,10 @@ class Ev2HandsNet(HandRegressionNet):
         reg_xyz = c0[:, : reg_s.npoint]
         raws = []
         for hand in range(2):
-            if self.query is not None and self.attention is not None:
+            if self.query is not None and self.attention is not None and fused:
+                hidden, w_q, b_q = self.query[hand].fused_hidden(feats)
+                hand_feats, _ = self.attention.forward_factored(hidden, w_q, b_q, seg_logits, feats)
+            elif self.query is not None and self.attention is not None:
                 hand_feats, _ = self.attention(self.query[hand](feats, fused=fused), seg_logits, feats)
             else:
                 hand_feats = feats

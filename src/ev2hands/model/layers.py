@@ -141,13 +141,28 @@ class MLPHead(nn.Module):
 
     def forward(self, x: Tensor, fused: bool = False) -> Tensor:
         """Rows ``(..., c_in)`` → ``(..., c_out)``; ``fused`` (eval, no autograd): every BN folded into the
-        next linear layer (a BN after a ReLU is an affine map of the next layer's input)."""
+        next linear layer (:meth:`_folded`), in row blocks."""
         shape = x.shape
         x = x.reshape(-1, shape[-1])
         if not fused:
             for layer in self.layers[:-1]:
                 x = self.dropout(layer(x))
             return self.layers[-1](x).view(*shape[:-1], -1)
+        return _row_blocked(self._folded(), x).view(*shape[:-1], -1)
+
+    def fused_hidden(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Fused path up to the last layer: ``(hidden (..., D), weight (c_out, D), bias (c_out,))`` with
+        ``forward(x, fused=True) == hidden @ weight.T + bias``, for callers that only need linear
+        reductions of the output (eval, no autograd)."""
+        shape = x.shape
+        folded = self._folded()
+        w_last, b_last, _ = folded[-1]
+        hidden = _row_blocked(folded[:-1], x.reshape(-1, shape[-1])) if len(folded) > 1 else x
+        return hidden.view(*shape[:-1], -1), w_last, b_last
+
+    def _folded(self) -> list[tuple[Tensor, Tensor, bool]]:
+        """``(weight, bias, relu)`` of every layer with each BN folded into the next linear layer (a BN
+        after a ReLU is an affine map of the next layer's input)."""
         scale: Tensor | None = None
         shift: Tensor | None = None
         folded: list[tuple[Tensor, Tensor, bool]] = []
@@ -161,7 +176,7 @@ class MLPHead(nn.Module):
         if scale is not None and shift is not None:
             w_last, b_last = w_last * scale, b_last + w_last @ shift
         folded.append((w_last, b_last, False))
-        return _row_blocked(folded, x).view(*shape[:-1], -1)
+        return folded
 
 
 def _row_blocked(layers: Sequence[tuple[Tensor, Tensor, bool]], x: Tensor) -> Tensor:
@@ -185,12 +200,16 @@ def _blocked_rows(
     (they stay in cache), the last layer written straight into the output; on CUDA in one go."""
     step = rows if device.type == "cuda" else max(256, ROW_BLOCK_ELEMENTS // width)
 
+    buffers = _BlockBuffers(device, layers[0][0].dtype if layers else torch.float32)
+
     def chain(h: Tensor, out: Tensor | None = None) -> Tensor:
         for i, (w, b, relu) in enumerate(layers):
             last = i == len(layers) - 1
-            h = torch.addmm(b, h, w.t(), out=out) if last and out is not None else torch.addmm(b, h, w.t())
+            target = out if last else buffers.get(i, h.shape[0], w.shape[0])
             if relu:
-                h.relu_()
+                h = _linear_relu(h, w, b, target)
+            else:
+                h = torch.addmm(b, h, w.t(), out=target) if target is not None else torch.addmm(b, h, w.t())
         if out is not None and not layers:
             out.copy_(h)
         return h
@@ -302,29 +321,101 @@ def _grouped_mlp(
     w1, b1 = first.folded()
     w_last, b_last = mlp.layers[-1].folded()
     hidden = [layer.folded() for layer in mlp.layers[1:-1]]
-    out = torch.empty(batch * rows, mlp.out_channels, dtype=torch.float32, device=feats.device)
     single = len(mlp.layers) == 1
-    for order, k, s0, s1 in _row_blocks(flat_idx, feats.device):
-        sel = slice(s0, s1) if order is None else order[s0:s1]
+    blocks = _row_blocks(flat_idx, feats.device)
+    order = blocks[0][0]
+    if order is not None:  # rows in block order: every block is a slice
+        flat_idx = flat_idx[order]
+        if narrow:
+            centroids = centroids[order]
+        else:
+            centroid_rows = centroid_rows[order]
+    buffers = _BlockBuffers(feats.device, w1.dtype)
+    w1t, w_last_t = w1.t(), w_last.t()
+    hidden_t = [(wh.t(), bh) for wh, bh in hidden]
+    bounds: dict[int, tuple[int, int]] = {}  # k → the rows of its blocks (contiguous: sorted by k)
+    for _, k, s0, s1 in blocks:
+        bounds[k] = (bounds[k][0] if k in bounds else s0, s1)
+    spans = {k: (g0, flat_idx[g0:g1, :k].reshape(-1)) for k, (g0, g1) in bounds.items()}
+    pooled: Tensor | None = None
+    for _, k, s0, s1 in blocks:
         n = s1 - s0
-        block_idx = flat_idx[sel, :k].reshape(-1)
+        g0, span_idx = spans[k]
+        block_idx = span_idx[(s0 - g0) * k : (s1 - g0) * k]
         if narrow:
             g = raw.index_select(0, block_idx).view(n, k, chans + 3)
-            g[..., chans:] -= centroids[sel]
-            g = torch.addmm(b1, g.view(-1, chans + 3), w1.t()).view(n, k, c1)
+            g[..., chans:] -= centroids[s0:s1]
+            g = g.view(-1, chans + 3)
+            h = torch.mm(g, w1t) if single else _linear_relu_t(g, w1t, b1, buffers.get(0, n * k, c1))
         else:
-            g = point_rows.index_select(0, block_idx).view(n, k, c1)
-            g.sub_(centroid_rows[sel, None, :])
-        if single:  # the first layer is also the last: max before ReLU
-            h = g.amax(dim=1).float().relu_()
-        else:
-            h = g.relu_().view(-1, c1)
-            for wh, bh in hidden:
-                h = torch.addmm(bh, h, wh.t()).relu_()
-            h = torch.mm(h, w_last.t()).view(n, k, -1).amax(dim=1)
-            h = (h.float() + b_last).relu_()
-        out[sel] = h
-    return out.view(batch, rows, -1)
+            buf = buffers.get(0, n * k, c1)
+            h = (
+                point_rows.index_select(0, block_idx)
+                if buf is None
+                else torch.index_select(point_rows, 0, block_idx, out=buf)
+            )
+            h = h.view(n, k, c1).sub_(centroid_rows[s0:s1, None, :]).view(-1, c1)
+            if not single:
+                h.relu_()
+        if not single:
+            for i, (wh_t, bh) in enumerate(hidden_t, start=1):
+                h = _linear_relu_t(h, wh_t, bh, buffers.get(i, n * k, wh_t.shape[1]))
+            h = torch.mm(h, w_last_t, **buffers.out(len(mlp.layers), n * k, w_last_t.shape[1]))
+        if pooled is None:
+            pooled = torch.empty(batch * rows, h.shape[-1], dtype=h.dtype, device=feats.device)
+        torch.amax(h.view(n, k, -1), dim=1, out=pooled[s0:s1])
+    assert pooled is not None
+    pooled = pooled.float()
+    if single and not narrow:  # the per-centroid term already holds the bias
+        pooled.relu_()
+    else:
+        pooled = _add_relu(pooled, b_last.float())
+    if order is not None:
+        pooled = torch.empty_like(pooled).index_copy_(0, order, pooled)
+    return pooled.view(batch, rows, -1)
+
+
+class _BlockBuffers:
+    """Reused output buffers of a block loop's matrix products, one per layer (none under autocast,
+    where ``out=`` is not accepted)."""
+
+    def __init__(self, device: torch.device, dtype: torch.dtype) -> None:
+        self.device = device
+        self.dtype = dtype
+        self.enabled = not torch.is_autocast_enabled(device.type)
+        self.buffers: dict[int, Tensor] = {}
+
+    def get(self, layer: int, rows: int, width: int) -> Tensor | None:
+        if not self.enabled:
+            return None
+        buf = self.buffers.get(layer)
+        if buf is None or buf.numel() < rows * width:
+            buf = self.buffers[layer] = torch.empty(rows * width, dtype=self.dtype, device=self.device)
+        return buf[: rows * width].view(rows, width)
+
+    def out(self, layer: int, rows: int, width: int) -> dict[str, Tensor]:
+        buf = self.get(layer, rows, width)
+        return {} if buf is None else {"out": buf}
+
+
+def _linear_relu(h: Tensor, w: Tensor, b: Tensor, out: Tensor | None = None) -> Tensor:
+    """``relu(h wᵀ + b)``; on CPU a product (into ``out`` if given) then one fused add + ReLU pass."""
+    return _linear_relu_t(h, w.t(), b, out)
+
+
+def _linear_relu_t(h: Tensor, w_t: Tensor, b: Tensor, out: Tensor | None = None) -> Tensor:
+    """:func:`_linear_relu` with the weight given transposed, ``(c_in, c_out)``."""
+    if h.device.type != "cpu":
+        return torch.addmm(b, h, w_t).relu_()
+    y = torch.mm(h, w_t) if out is None else torch.mm(h, w_t, out=out)
+    return _add_relu(y, b)
+
+
+def _add_relu(y: Tensor, b: Tensor) -> Tensor:
+    """``relu(y + b)`` in place (one pass on CPU in float32)."""
+    if y.device.type == "cpu" and y.dtype == torch.float32 and b.dtype == torch.float32:
+        return torch.ops.aten._add_relu_(y, b)
+    return y.add_(b).relu_()
 
 
 def _row_blocks(flat_idx: Tensor, device: torch.device) -> list[tuple[Tensor | None, int, int, int]]:

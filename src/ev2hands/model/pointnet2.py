@@ -24,8 +24,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from torch import Tensor
+
+from ev2hands.model import _point_kernels as kernels
 
 __all__ = [
     "ball_query",
@@ -42,6 +45,18 @@ __all__ = [
 BLOCK_ELEMENTS = 1 << 18
 #: The same on CUDA, where fewer, larger kernels are what counts.
 CUDA_BLOCK_ELEMENTS = 1 << 26
+#: Whether float32 CPU tensors use the numba kernels of :mod:`ev2hands.model._point_kernels` (the same
+#: indices and distances bit for bit; ``False``: the blocked torch ops, as on CUDA).
+NUMBA_POINT_OPS = True
+
+
+def _use_kernels(*tensors: Tensor) -> bool:
+    return NUMBA_POINT_OPS and all(t.device.type == "cpu" and t.dtype == torch.float32 for t in tensors)
+
+
+def _planar_numpy(xyz: Tensor) -> tuple[Tensor, np.ndarray]:
+    planar = xyz.detach().permute(2, 0, 1).contiguous()  # (3, B, N)
+    return planar, planar.numpy()
 
 
 def _check_xyz(name: str, xyz: Tensor) -> None:
@@ -100,6 +115,16 @@ def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
     batch, num, _ = xyz.shape
     if not isinstance(npoint, int) or not 1 <= npoint <= num:
         raise ValueError(f"npoint must be an int in 1..{num} (the number of points), got {npoint!r}")
+    if _use_kernels(xyz):
+        _, planar_np = _planar_numpy(xyz)
+        result = torch.empty(batch, npoint, dtype=torch.long)
+        out_np = result.numpy()
+        kernels.run_split(
+            lambda b0, b1: kernels.farthest_point_rows(planar_np, npoint, out_np, b0, b1),
+            batch,
+            torch.get_num_threads(),
+        )
+        return result
     planar = xyz.detach().permute(2, 0, 1).contiguous()  # (3, B, N)
     flat = planar.view(3, batch * num)
     offsets = torch.arange(batch, device=xyz.device) * num
@@ -198,6 +223,8 @@ def ball_query_multi(xyz: Tensor, new_xyz: Tensor, specs: Sequence[tuple[int, fl
             )
         entry = merged.setdefault(float(radius), [0, 0])
         entry[0], entry[1] = max(entry[0], rows), max(entry[1], nsample)
+    if _use_kernels(xyz, new_xyz):
+        return _ball_query_kernel(xyz, new_xyz, merged, specs)
     results = {
         r: torch.empty(batch, rows, k, dtype=torch.long, device=xyz.device) for r, (rows, k) in merged.items()
     }
@@ -211,6 +238,34 @@ def ball_query_multi(xyz: Tensor, new_xyz: Tensor, specs: Sequence[tuple[int, fl
                 e = min(s1, rows)
                 _ball_block(d[:, : e - s0], r, k, results[r][b0:b1, s0:e])
     return [results[float(r)][:, :rows, :k] for rows, r, k in specs]
+
+
+def _ball_query_kernel(
+    xyz: Tensor, new_xyz: Tensor, merged: dict[float, list[int]], specs: Sequence[tuple[int, float, int]]
+) -> list[Tensor]:
+    batch = xyz.shape[0]
+    radii = list(merged)
+    rows = np.array([merged[r][0] for r in radii], dtype=np.int64)
+    nsamples = np.array([merged[r][1] for r in radii], dtype=np.int64)
+    sizes = batch * rows * nsamples
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    radii_sq = torch.tensor([r * r for r in radii], dtype=torch.float64).float().numpy()  # as torch rounds r²
+    flat = torch.empty(int(sizes.sum()), dtype=torch.long)
+    _, planar = _planar_numpy(xyz)
+    _, centroids = _planar_numpy(new_xyz[:, : int(rows.max())])
+    flat_np = flat.numpy()
+    args = (planar, centroids, radii_sq, nsamples, rows, offsets, flat_np)
+    kernels.run_split(
+        lambda q0, q1: kernels.ball_query_rows(*args, q0, q1),
+        batch * int(rows.max()),
+        torch.get_num_threads(),
+        min_rows=32,
+    )
+    results = {
+        r: flat[offsets[i] : offsets[i] + sizes[i]].view(batch, int(rows[i]), int(nsamples[i]))
+        for i, r in enumerate(radii)
+    }
+    return [results[float(r)][:, :n, :k] for n, r, k in specs]
 
 
 def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor) -> Tensor:
@@ -233,6 +288,17 @@ def three_nn(xyz1: Tensor, xyz2: Tensor) -> tuple[Tensor, Tensor]:
     k = min(3, xyz2.shape[1])
     dist = torch.empty(batch, num, k, dtype=xyz1.dtype, device=xyz1.device)
     idx = torch.empty(batch, num, k, dtype=torch.long, device=xyz1.device)
+    if _use_kernels(xyz1, xyz2):
+        _, fine = _planar_numpy(xyz1)
+        _, coarse = _planar_numpy(xyz2)
+        dist_np, idx_np = dist.view(batch * num, k).numpy(), idx.view(batch * num, k).numpy()
+        kernels.run_split(
+            lambda q0, q1: kernels.three_nn_rows(fine, coarse, k, dist_np, idx_np, q0, q1),
+            batch * num,
+            torch.get_num_threads(),
+            min_rows=256,
+        )
+        return dist, idx
     blocks = _blocks(batch, num, xyz2.shape[1], xyz1.device)
     cols = xyz2.shape[1]
     distance = _PlanarDistance(xyz1, xyz2, max((b1 - b0) * (s1 - s0) * cols for b0, b1, s0, s1 in blocks))
