@@ -13,6 +13,9 @@ bf16: CPU autocast when the CPU has bf16 units (``avx512_bf16`` / ``amx_bf16`` f
 ``--device cuda``: speed and output change. ``--ckpt PATH --data ROOT`` also reports the MPJPE change on
 ``ROOT``'s test split (needs ``ev2hands.training.checkpoint.load_network``).
 
+The optimised path's CPU point ops are the numba kernels by default; ``--point-ops torch`` times the
+pure-torch ops instead (the ones CUDA runs; same indices).
+
 Run: ``.venv/bin/python benchmarks/bench_model.py [--repeats 3] [--batches 1 16] [--device cuda]``.
 """
 
@@ -28,7 +31,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 from _machine import cpu_model, load_average  # same folder (run as a script)
-from ev2hands.model import Ev2HandsNet
+from ev2hands.model import Ev2HandsNet, pointnet2
 from ev2hands.model.reference import reference_forward
 
 COMPARE_KEYS = ("seg_logits", "global_orient", "hand_pose", "betas", "transl", "presence_logit", "joints")
@@ -253,11 +256,19 @@ def main() -> None:
     parser.add_argument("--ckpt", default=None, help="checkpoint for the MPJPE check")
     parser.add_argument("--data", default=None, help="synthetic dataset root for the MPJPE check")
     parser.add_argument("--max-windows", type=int, default=2048)
+    parser.add_argument(
+        "--point-ops",
+        default="numba",
+        choices=["numba", "torch"],
+        help="CPU FPS / ball query / 3-NN of the optimised path: numba kernels (default) or pure torch",
+    )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    pointnet2.NUMBA_POINT_OPS = args.point_ops == "numba"
     print(
         f"CPU: {cpu_model()}  load {load_average()}  torch {torch.__version__}  threads {args.threads}  "
-        f"capability {torch.backends.cpu.get_cpu_capability()}  bf16 units: {cpu_has_bf16()}"
+        f"capability {torch.backends.cpu.get_cpu_capability()}  bf16 units: {cpu_has_bf16()}  "
+        f"point ops: {args.point_ops}"
     )
     if args.device == "cuda":
         if not torch.cuda.is_available():

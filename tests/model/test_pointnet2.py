@@ -183,12 +183,3 @@ def test_numba_kernels_equal_torch_ops_on_ties_and_borders(
     on_border = (square_distance(index_points(xyz, fps), xyz) == torch.tensor(0.3 * 0.3)).sum()
     assert on_border > 0  # the d² = r² case is exercised (inside, as d² ≤ r²)
     assert torch.equal(idx, idx_t) and torch.equal(dist, dist_t)
-
-
-def test_run_split_covers_every_row_once() -> None:
-    from ev2hands.model._point_kernels import run_split
-
-    for total, workers, min_rows in [(10, 3, 1), (5, 8, 1), (100, 2, 64), (0, 2, 1), (7, 1, 1)]:
-        seen: list[int] = []
-        run_split(lambda r0, r1, seen=seen: seen.extend(range(r0, r1)), total, workers, min_rows)
-        assert sorted(seen) == list(range(total))

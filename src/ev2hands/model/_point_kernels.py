@@ -9,6 +9,7 @@ a thread pool (``torch.get_num_threads()`` workers).
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -33,6 +34,16 @@ def run_split(kernel: Callable[[int, int], None], total: int, workers: int, min_
     kernel(bounds[0], bounds[1])
     for future in futures:
         future.result()
+
+
+def _forget_pool() -> None:
+    """In a forked child the pool's threads are gone: start a new pool there on first use."""
+    global _POOL, _POOL_SIZE, _POOL_LOCK
+    _POOL, _POOL_SIZE, _POOL_LOCK = None, 0, threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
 
 
 def _pool(parts: int) -> ThreadPoolExecutor:

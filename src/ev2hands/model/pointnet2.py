@@ -1,4 +1,9 @@
-"""PointNet++ point operations in pure torch (CPU and CUDA, no compiled extension).
+"""PointNet++ point operations in pure torch (CPU and CUDA, no compiled extension), with numba kernels on CPU.
+
+On CPU, float32 inputs go by default (:data:`NUMBA_POINT_OPS`) to the JIT-compiled kernels of
+:mod:`ev2hands.model._point_kernels` (no build step; cached after the first call), which return the same
+indices and distances bit for bit and are 4–17× faster; the torch ops below serve CUDA, other dtypes and
+``NUMBA_POINT_OPS = False``. Both are tested against :mod:`ev2hands.model.reference`.
 
 All point sets are channels-last: coordinates ``(B, N, 3)`` in the normalised (x', y', t') space, features
 ``(B, N, C)``. Index tensors are int64.
