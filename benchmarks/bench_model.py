@@ -14,7 +14,10 @@ bf16: CPU autocast when the CPU has bf16 units (``avx512_bf16`` / ``amx_bf16`` f
 ``ROOT``'s test split (needs ``ev2hands.training.checkpoint.load_network``).
 
 The optimised path's CPU point ops are the numba kernels by default; ``--point-ops torch`` times the
-pure-torch ops instead (the ones CUDA runs; same indices).
+pure-torch ops instead (the ones CUDA runs; same indices). Each path's page faults and kernel CPU time are
+printed too: the reference's large temporaries are fresh ``mmap`` pages every call, so a good part of its
+time can be the kernel zeroing pages (run it under ``MALLOC_MMAP_MAX_=0 MALLOC_TRIM_THRESHOLD_=68719476736``
+for a reference whose allocations are reused).
 
 Run: ``.venv/bin/python benchmarks/bench_model.py [--repeats 3] [--batches 1 16] [--device cuda]``.
 """
@@ -22,6 +25,7 @@ Run: ``.venv/bin/python benchmarks/bench_model.py [--repeats 3] [--batches 1 16]
 from __future__ import annotations
 
 import argparse
+import resource
 import statistics
 import time
 from collections.abc import Callable
@@ -64,6 +68,33 @@ def timed(fn: Callable[[], Any], device: torch.device) -> float:
     fn()
     sync(device)
     return time.perf_counter() - start
+
+
+class KernelTime:
+    """Page faults and kernel (system) CPU time of the calls made inside ``with`` blocks, summed."""
+
+    def __init__(self) -> None:
+        self.faults = 0
+        self.system_s = 0.0
+        self.calls = 0
+
+    def __enter__(self) -> KernelTime:
+        self._start = resource.getrusage(resource.RUSAGE_SELF)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        end = resource.getrusage(resource.RUSAGE_SELF)
+        self.faults += end.ru_minflt - self._start.ru_minflt
+        self.system_s += end.ru_stime - self._start.ru_stime
+        self.calls += 1
+
+    def line(self, batch: int, wall_s: float) -> str:
+        calls = max(self.calls, 1)
+        system = self.system_s / calls / batch
+        return (
+            f"{self.faults / calls / batch:,.0f} page faults/sample, kernel CPU time "
+            f"{system * 1e3:.0f} ms/sample ({system / wall_s:.0%} of the wall time)"
+        )
 
 
 def gemm_peak(dtype: torch.dtype, device: torch.device, size: int = 2048, repeats: int = 10) -> float:
@@ -132,11 +163,14 @@ def bench_cpu(args: argparse.Namespace) -> None:
             fast_out, ref_out = net(points), reference_forward(net, points)  # warm-up + outputs
             key, diff = max_diff(fast_out, ref_out)
             fast_t, ref_t, bf16_t = [], [], []
+            fast_kernel, ref_kernel = KernelTime(), KernelTime()
             ref_repeats = args.ref_repeats if args.ref_repeats else (args.repeats if batch == 1 else 1)
             for i in range(args.repeats):
-                fast_t.append(timed(lambda p=points: net(p), device) / batch)
+                with fast_kernel:
+                    fast_t.append(timed(lambda p=points: net(p), device) / batch)
                 if i < ref_repeats:
-                    ref_t.append(timed(lambda p=points: reference_forward(net, p), device) / batch)
+                    with ref_kernel:
+                        ref_t.append(timed(lambda p=points: reference_forward(net, p), device) / batch)
                 if has_bf16:
                     with torch.autocast("cpu", dtype=torch.bfloat16):
                         if i == 0:
@@ -153,7 +187,9 @@ def bench_cpu(args: argparse.Namespace) -> None:
             f"{exec_flops / fast / 1e9:6.1f} executed  (median of {len(fast_t)})\n"
             f"  speed-up {ref / fast:.2f}x;  at the GEMM peak: {arch_flops / peak / 1e6:.1f} ms/sample "
             f"(architecture), {exec_flops / peak / 1e6:.1f} ms/sample (executed)\n"
-            f"  max |optimised − reference| = {diff:.2e} ({key})"
+            f"  max |optimised − reference| = {diff:.2e} ({key})\n"
+            f"  reference: {ref_kernel.line(batch, ref)}\n"
+            f"  optimised: {fast_kernel.line(batch, fast)}"
         )
         if has_bf16:
             bf = statistics.median(bf16_t)

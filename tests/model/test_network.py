@@ -8,6 +8,7 @@ import torch
 
 from ev2hands.hands import load_hand_model
 from ev2hands.model import Ev2HandsNet, FeatureWiseAttention, LNESNet, matrix_to_rot6d, rot6d_to_matrix
+from ev2hands.model.layers import MLPHead
 from ev2hands.model.reference import reference_forward
 from tests.model.conftest import make_points, randomize_for_comparison
 
@@ -121,12 +122,28 @@ def test_factored_attention_equals_attention_on_the_formed_query() -> None:
     weight, bias = torch.randn(16, 24), torch.randn(16)
     attention = FeatureWiseAttention()
     hand, attn = attention(hidden @ weight.t() + bias, keys, values)
-    hand_f, attn_f = attention.forward_factored(hidden, weight, bias, keys, values)
+    keys_hidden = keys.transpose(1, 2) @ hidden
+    hand_f, attn_f = attention.forward_factored(keys_hidden, weight, bias, keys, values)
     torch.testing.assert_close(attn_f, attn)
     torch.testing.assert_close(hand_f, hand)
     # The query bias matters through Σ_n keys (a factoring that dropped it would differ).
-    _, no_bias = attention.forward_factored(hidden, weight, torch.zeros(16), keys, values)
+    _, no_bias = attention.forward_factored(keys_hidden, weight, torch.zeros(16), keys, values)
     assert not torch.allclose(no_bias, attn)
+
+
+@pytest.mark.parametrize("num", [300, 5000], ids=["one_block", "row_blocks"])
+def test_keyed_hidden_of_a_head_reduces_its_output(num: int) -> None:
+    torch.manual_seed(2)
+    head = MLPHead(32, [48], 40, dropout=0.1, final_bn=True)
+    randomize_for_comparison(head)
+    head.eval()
+    x, keys = torch.randn(3, num, 32), torch.randn(3, num, 4)
+    with torch.no_grad():
+        keyed, weight, bias = head.fused_keyed_hidden(x, keys)
+        want = keys.transpose(1, 2) @ head(x)
+    assert keyed.shape == (3, 4, 48)
+    got = keyed @ weight.t() + keys.sum(1)[:, :, None] * bias
+    torch.testing.assert_close(got, want, atol=1e-3, rtol=1e-4)
 
 
 def _conv_bn(c_in: int, widths: list[int]) -> int:
@@ -263,3 +280,20 @@ def test_fused_path_equals_plain_and_reference(kwargs: dict) -> None:
         torch.testing.assert_close(fused[key], ref[key], atol=1e-4 * scale, rtol=0, msg=key)
         torch.testing.assert_close(plain[key], ref[key], atol=1e-4 * scale, rtol=0, msg=key)
     assert fused["seg_logits"].abs().max() > 1e-2 and fused["hand_pose"].std() > 1e-2  # not trivially equal
+
+
+def test_bf16_autocast_fused_path_stays_close_to_fp32() -> None:
+    torch.manual_seed(3)
+    net = Ev2HandsNet(size="small").eval()
+    randomize_for_comparison(net)
+    points = make_points(2, 512, seed=4)
+    with torch.no_grad():
+        fp32 = net(points)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            bf16 = net(points)
+    assert bf16["seg_logits"].dtype == torch.bfloat16  # the heads really ran in bf16
+    for key in ("joints", "transl", "global_orient"):
+        assert torch.isfinite(bf16[key]).all()
+    shift = (bf16["joints"].float() - fp32["joints"]).norm(dim=-1)
+    assert shift.max() < 2e-3  # metres
+    assert shift.max() > 0  # not silently computed in float32

@@ -97,17 +97,16 @@ class FeatureWiseAttention(nn.Module):
         return self._attend(scores, keys.shape[-1], values)
 
     def forward_factored(
-        self, hidden: Tensor, weight: Tensor, bias: Tensor, keys: Tensor, values: Tensor
+        self, keys_hidden: Tensor, weight: Tensor, bias: Tensor, keys: Tensor, values: Tensor
     ) -> tuple[Tensor, Tensor]:
         """:meth:`forward` with ``query = hidden @ weight.T + bias`` never formed: ``Sᵀ Q = (Sᵀ hidden) Wᵀ
         + (Sᵀ 1) bᵀ`` (exact algebra; the ``N × D × D`` product of the query's last layer is skipped).
 
-        ``hidden (B,N,D_h)``, ``weight (D, D_h)``, ``bias (D,)``, ``keys (B,N,d_s)``, ``values (B,N,D)``.
+        ``keys_hidden = Sᵀ hidden (B, d_s, D_h)`` (:meth:`~ev2hands.model.layers.MLPHead.fused_keyed_hidden`),
+        ``weight (D, D_h)``, ``bias (D,)``, ``keys (B, N, d_s)``, ``values (B, N, D)``.
         """
-        keys_t = keys.transpose(1, 2)  # (B, d_s, N)
-        reduced = torch.bmm(keys_t, hidden.to(keys.dtype))  # (B, d_s, D_h)
-        scores = torch.matmul(reduced, weight.t().to(reduced.dtype))
-        scores = scores + keys_t.sum(-1, keepdim=True) * bias.to(scores.dtype)
+        scores = torch.matmul(keys_hidden.float(), weight.t().float())
+        scores = scores + keys.float().sum(1)[:, :, None] * bias.float()
         return self._attend(scores, keys.shape[-1], values)
 
     @staticmethod
@@ -304,8 +303,8 @@ class Ev2HandsNet(HandRegressionNet):
         raws = []
         for hand in range(2):
             if self.query is not None and self.attention is not None and fused:
-                hidden, w_q, b_q = self.query[hand].fused_hidden(feats)
-                hand_feats, _ = self.attention.forward_factored(hidden, w_q, b_q, seg_logits, feats)
+                keyed, w_q, b_q = self.query[hand].fused_keyed_hidden(feats, seg_logits)
+                hand_feats, _ = self.attention.forward_factored(keyed, w_q, b_q, seg_logits, feats)
             elif self.query is not None and self.attention is not None:
                 hand_feats, _ = self.attention(self.query[hand](feats, fused=fused), seg_logits, feats)
             else:

@@ -150,15 +150,32 @@ class MLPHead(nn.Module):
             return self.layers[-1](x).view(*shape[:-1], -1)
         return _row_blocked(self._folded(), x).view(*shape[:-1], -1)
 
-    def fused_hidden(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """Fused path up to the last layer: ``(hidden (..., D), weight (c_out, D), bias (c_out,))`` with
-        ``forward(x, fused=True) == hidden @ weight.T + bias``, for callers that only need linear
-        reductions of the output (eval, no autograd)."""
-        shape = x.shape
+    def fused_keyed_hidden(self, x: Tensor, keys: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """For callers that only need ``keysᵀ · forward(x)`` (eval, no autograd): ``(keys_hidden (B, K, D),
+        weight (c_out, D), bias (c_out,))`` with ``keysᵀ forward(x, fused=True) = keys_hidden weightᵀ +
+        (keysᵀ 1) biasᵀ``, where ``keys_hidden = keysᵀ hidden`` and ``hidden`` is the input of the last layer.
+
+        ``x (B, N, c_in)``, ``keys (B, N, K)``. On CPU ``hidden`` is reduced block by block and never stored.
+        """
+        batch, num, _ = x.shape
         folded = self._folded()
         w_last, b_last, _ = folded[-1]
-        hidden = _row_blocked(folded[:-1], x.reshape(-1, shape[-1])) if len(folded) > 1 else x
-        return hidden.view(*shape[:-1], -1), w_last, b_last
+        hidden_layers = folded[:-1]
+        keys_t = keys.transpose(1, 2)  # (B, K, N)
+        if x.device.type == "cuda" or not hidden_layers:
+            hidden = _row_blocked(hidden_layers, x) if hidden_layers else x
+            return torch.bmm(keys_t, hidden.to(keys.dtype)), w_last, b_last
+        width = max(w.shape[0] for w, _, _ in hidden_layers)
+        step = max(256, ROW_BLOCK_ELEMENTS // width)
+        out = torch.zeros(batch, keys.shape[-1], hidden_layers[-1][0].shape[0], device=x.device)
+        buffers = _BlockBuffers(x.device, hidden_layers[0][0].dtype)
+        for b in range(batch):
+            for r0 in range(0, num, step):
+                h = x[b, r0 : r0 + step]
+                for i, (w, bias, _) in enumerate(hidden_layers):
+                    h = _linear_relu(h, w, bias, buffers.get(i, h.shape[0], w.shape[0]))
+                out[b].addmm_(keys_t[b, :, r0 : r0 + step].float(), h.float())
+        return out, w_last, b_last
 
     def _folded(self) -> list[tuple[Tensor, Tensor, bool]]:
         """``(weight, bias, relu)`` of every layer with each BN folded into the next linear layer (a BN
