@@ -2,7 +2,7 @@
 
 On CPU, float32 inputs go by default (:data:`NUMBA_POINT_OPS`) to the JIT-compiled kernels of
 :mod:`ev2hands.model._point_kernels` (no build step; cached after the first call), which return the same
-indices and distances bit for bit and are 4–17× faster; the torch ops below serve CUDA, other dtypes and
+indices and distances bit for bit and are 3–17× faster; the torch ops below serve CUDA, other dtypes and
 ``NUMBA_POINT_OPS = False``. Both are tested against :mod:`ev2hands.model.reference`.
 
 All point sets are channels-last: coordinates ``(B, N, 3)`` in the normalised (x', y', t') space, features
