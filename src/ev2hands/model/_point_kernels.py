@@ -57,6 +57,18 @@ def _pool(parts: int) -> ThreadPoolExecutor:
         return _POOL
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _distance_row(
+    px: np.ndarray, py: np.ndarray, pz: np.ndarray, cx: float, cy: float, cz: float, out: np.ndarray
+) -> None:
+    """``out[n] = (dx·dx + dy·dy) + dz·dz`` of ``p[n] − c`` (float32, no fused multiply-add)."""
+    for n in range(px.shape[0]):
+        dx = px[n] - cx
+        dy = py[n] - cy
+        dz = pz[n] - cz
+        out[n] = (dx * dx + dy * dy) + dz * dz
+
+
 @njit(cache=True, nogil=True)
 def farthest_point_rows(planar: np.ndarray, npoint: int, out: np.ndarray, b0: int, b1: int) -> None:
     """FPS of clouds ``b0:b1`` of ``planar (3, B, N)`` float32 into ``out (B, npoint)`` int64, from index 0.
@@ -121,13 +133,8 @@ def ball_query_rows(
     for q in range(q0, q1):
         b = q // num_centroids
         s = q - b * num_centroids
-        px, py, pz = planar[0, b], planar[1, b], planar[2, b]
         cx, cy, cz = centroids[0, b, s], centroids[1, b, s], centroids[2, b, s]
-        for n in range(num):
-            dx = px[n] - cx
-            dy = py[n] - cy
-            dz = pz[n] - cz
-            dist[n] = (dx * dx + dy * dy) + dz * dz
+        _distance_row(planar[0, b], planar[1, b], planar[2, b], cx, cy, cz, dist)
         widest = np.float32(-1.0)
         open_queries = 0
         for r in range(nq):
@@ -170,13 +177,8 @@ def three_nn_rows(
     for q in range(q0, q1):
         b = q // num
         n = q - b * num
-        px, py, pz = coarse[0, b], coarse[1, b], coarse[2, b]
         cx, cy, cz = fine[0, b, n], fine[1, b, n], fine[2, b, n]
-        for j in range(cols):
-            dx = cx - px[j]
-            dy = cy - py[j]
-            dz = cz - pz[j]
-            dist[j] = (dx * dx + dy * dy) + dz * dz
+        _distance_row(coarse[0, b], coarse[1, b], coarse[2, b], cx, cy, cz, dist)
         d0 = d1 = d2 = np.float32(np.inf)
         i0 = i1 = i2 = 0
         for j in range(cols):
