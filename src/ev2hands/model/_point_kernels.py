@@ -69,6 +69,18 @@ def _distance_row(
         out[n] = (dx * dx + dy * dy) + dz * dz
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _query_distances(points: np.ndarray, queries: np.ndarray, q: int, out: np.ndarray) -> tuple[int, int]:
+    """Squared distances from query ``q`` (flat ``b·M + m`` of ``queries (3, B, M)``) to every point of its
+    cloud in ``points (3, B, N)`` into ``out (N,)``; returns ``(b, m)``."""
+    b = q // queries.shape[2]
+    m = q - b * queries.shape[2]
+    _distance_row(
+        points[0, b], points[1, b], points[2, b], queries[0, b, m], queries[1, b, m], queries[2, b, m], out
+    )
+    return b, m
+
+
 @njit(cache=True, nogil=True)
 def farthest_point_rows(planar: np.ndarray, npoint: int, out: np.ndarray, b0: int, b1: int) -> None:
     """FPS of clouds ``b0:b1`` of ``planar (3, B, N)`` float32 into ``out (B, npoint)`` int64, from index 0.
@@ -125,16 +137,12 @@ def ball_query_rows(
     points (``d² ≤ r²``) in index order, padded with the first one (0 for an empty ball).
     """
     num = planar.shape[2]
-    num_centroids = centroids.shape[2]
     nq = radii_sq.shape[0]
     dist = np.empty(num, dtype=np.float32)
     count = np.zeros(nq, dtype=np.int64)
     base = np.zeros(nq, dtype=np.int64)
     for q in range(q0, q1):
-        b = q // num_centroids
-        s = q - b * num_centroids
-        cx, cy, cz = centroids[0, b, s], centroids[1, b, s], centroids[2, b, s]
-        _distance_row(planar[0, b], planar[1, b], planar[2, b], cx, cy, cz, dist)
+        b, s = _query_distances(planar, centroids, q, dist)
         widest = np.float32(-1.0)
         open_queries = 0
         for r in range(nq):
@@ -171,14 +179,10 @@ def three_nn_rows(
 ) -> None:
     """The ``k ≤ 3`` nearest of ``coarse (3, B, S)`` for fine points ``q0:q1`` (flat ``b·N + n``) of ``fine
     (3, B, N)``: squared distances and indices ``(B·N, k)``, nearest first, lowest index first on ties."""
-    num = fine.shape[2]
     cols = coarse.shape[2]
     dist = np.empty(cols, dtype=np.float32)
     for q in range(q0, q1):
-        b = q // num
-        n = q - b * num
-        cx, cy, cz = fine[0, b, n], fine[1, b, n], fine[2, b, n]
-        _distance_row(coarse[0, b], coarse[1, b], coarse[2, b], cx, cy, cz, dist)
+        _query_distances(coarse, fine, q, dist)
         d0 = d1 = d2 = np.float32(np.inf)
         i0 = i1 = i2 = 0
         for j in range(cols):

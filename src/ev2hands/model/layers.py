@@ -171,9 +171,7 @@ class MLPHead(nn.Module):
         buffers = _BlockBuffers(x.device, hidden_layers[0][0].dtype)
         for b in range(batch):
             for r0 in range(0, num, step):
-                h = x[b, r0 : r0 + step]
-                for i, (w, bias, _) in enumerate(hidden_layers):
-                    h = _linear_relu(h, w, bias, buffers.get(i, h.shape[0], w.shape[0]))
+                h = _chain(hidden_layers, x[b, r0 : r0 + step], buffers)
                 out[b].addmm_(keys_t[b, :, r0 : r0 + step].float(), h.float())
         return out, w_last, b_last
 
@@ -220,13 +218,7 @@ def _blocked_rows(
     buffers = _BlockBuffers(device, layers[0][0].dtype if layers else torch.float32)
 
     def chain(h: Tensor, out: Tensor | None = None) -> Tensor:
-        for i, (w, b, relu) in enumerate(layers):
-            last = i == len(layers) - 1
-            target = out if last else buffers.get(i, h.shape[0], w.shape[0])
-            if relu:
-                h = _linear_relu(h, w, b, target)
-            else:
-                h = torch.addmm(b, h, w.t(), out=target) if target is not None else torch.addmm(b, h, w.t())
+        h = _chain(layers, h, buffers, out)
         if out is not None and not layers:
             out.copy_(h)
         return h
@@ -244,6 +236,24 @@ def _blocked_rows(
         else:
             chain(block_input(r0, r1), out[r0:r1])
     return out
+
+
+def _chain(
+    layers: Sequence[tuple[Tensor, Tensor, bool]],
+    h: Tensor,
+    buffers: _BlockBuffers,
+    out: Tensor | None = None,
+) -> Tensor:
+    """Linear layers ``(weight, bias, relu)`` on the rows ``h``, each into its reused buffer (the last into
+    ``out`` if given)."""
+    for i, (w, b, relu) in enumerate(layers):
+        last = i == len(layers) - 1
+        target = out if last and out is not None else buffers.get(i, h.shape[0], w.shape[0])
+        if relu:
+            h = _linear_relu(h, w.t(), b, target)
+        else:
+            h = torch.addmm(b, h, w.t(), out=target) if target is not None else torch.addmm(b, h, w.t())
+    return h
 
 
 def _bn_affine(bn: nn.BatchNorm1d) -> tuple[Tensor, Tensor]:
@@ -363,7 +373,7 @@ def _grouped_mlp(
             g = raw.index_select(0, block_idx).view(n, k, chans + 3)
             g[..., chans:] -= centroids[s0:s1]
             g = g.view(-1, chans + 3)
-            h = torch.mm(g, w1t) if single else _linear_relu_t(g, w1t, b1, buffers.get(0, n * k, c1))
+            h = torch.mm(g, w1t) if single else _linear_relu(g, w1t, b1, buffers.get(0, n * k, c1))
         else:
             buf = buffers.get(0, n * k, c1)
             h = (
@@ -376,7 +386,7 @@ def _grouped_mlp(
                 h.relu_()
         if not single:
             for i, (wh_t, bh) in enumerate(hidden_t, start=1):
-                h = _linear_relu_t(h, wh_t, bh, buffers.get(i, n * k, wh_t.shape[1]))
+                h = _linear_relu(h, wh_t, bh, buffers.get(i, n * k, wh_t.shape[1]))
             h = torch.mm(h, w_last_t, **buffers.out(len(mlp.layers), n * k, w_last_t.shape[1]))
         if pooled is None:
             pooled = torch.empty(batch * rows, h.shape[-1], dtype=h.dtype, device=feats.device)
@@ -415,13 +425,9 @@ class _BlockBuffers:
         return {} if buf is None else {"out": buf}
 
 
-def _linear_relu(h: Tensor, w: Tensor, b: Tensor, out: Tensor | None = None) -> Tensor:
-    """``relu(h wᵀ + b)``; on CPU a product (into ``out`` if given) then one fused add + ReLU pass."""
-    return _linear_relu_t(h, w.t(), b, out)
-
-
-def _linear_relu_t(h: Tensor, w_t: Tensor, b: Tensor, out: Tensor | None = None) -> Tensor:
-    """:func:`_linear_relu` with the weight given transposed, ``(c_in, c_out)``."""
+def _linear_relu(h: Tensor, w_t: Tensor, b: Tensor, out: Tensor | None = None) -> Tensor:
+    """``relu(h w_t + b)`` (``w_t (c_in, c_out)``, the transposed weight); on CPU a product (into ``out`` if
+    given) then one fused add + ReLU pass."""
     if h.device.type != "cpu":
         return torch.addmm(b, h, w_t).relu_()
     y = torch.mm(h, w_t) if out is None else torch.mm(h, w_t, out=out)

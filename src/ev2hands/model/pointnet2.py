@@ -59,9 +59,9 @@ def _use_kernels(*tensors: Tensor) -> bool:
     return NUMBA_POINT_OPS and all(t.device.type == "cpu" and t.dtype == torch.float32 for t in tensors)
 
 
-def _planar_numpy(xyz: Tensor) -> tuple[Tensor, np.ndarray]:
-    planar = xyz.detach().permute(2, 0, 1).contiguous()  # (3, B, N)
-    return planar, planar.numpy()
+def _planar_numpy(xyz: Tensor) -> np.ndarray:
+    """``(3, B, N)`` planar copy of ``xyz (B, N, 3)`` as a numpy array (it keeps the tensor alive)."""
+    return xyz.detach().permute(2, 0, 1).contiguous().numpy()
 
 
 def _check_xyz(name: str, xyz: Tensor) -> None:
@@ -121,7 +121,7 @@ def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
     if not isinstance(npoint, int) or not 1 <= npoint <= num:
         raise ValueError(f"npoint must be an int in 1..{num} (the number of points), got {npoint!r}")
     if _use_kernels(xyz):
-        _, planar_np = _planar_numpy(xyz)
+        planar_np = _planar_numpy(xyz)
         result = torch.empty(batch, npoint, dtype=torch.long)
         out_np = result.numpy()
         kernels.run_split(
@@ -254,10 +254,12 @@ def _ball_query_kernel(
     nsamples = np.array([merged[r][1] for r in radii], dtype=np.int64)
     sizes = batch * rows * nsamples
     offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
-    radii_sq = torch.tensor([r * r for r in radii], dtype=torch.float64).float().numpy()  # as torch rounds r²
+    radii_sq = np.array([r * r for r in radii], dtype=np.float64).astype(
+        np.float32
+    )  # r² rounded as torch does
     flat = torch.empty(int(sizes.sum()), dtype=torch.long)
-    _, planar = _planar_numpy(xyz)
-    _, centroids = _planar_numpy(new_xyz[:, : int(rows.max())])
+    planar = _planar_numpy(xyz)
+    centroids = _planar_numpy(new_xyz[:, : int(rows.max())])
     flat_np = flat.numpy()
     args = (planar, centroids, radii_sq, nsamples, rows, offsets, flat_np)
     kernels.run_split(
@@ -294,8 +296,7 @@ def three_nn(xyz1: Tensor, xyz2: Tensor) -> tuple[Tensor, Tensor]:
     dist = torch.empty(batch, num, k, dtype=xyz1.dtype, device=xyz1.device)
     idx = torch.empty(batch, num, k, dtype=torch.long, device=xyz1.device)
     if _use_kernels(xyz1, xyz2):
-        _, fine = _planar_numpy(xyz1)
-        _, coarse = _planar_numpy(xyz2)
+        fine, coarse = _planar_numpy(xyz1), _planar_numpy(xyz2)
         dist_np, idx_np = dist.view(batch * num, k).numpy(), idx.view(batch * num, k).numpy()
         kernels.run_split(
             lambda q0, q1: kernels.three_nn_rows(fine, coarse, k, dist_np, idx_np, q0, q1),
