@@ -12,7 +12,7 @@ import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-__all__ = ["ConfigValueError", "check_types", "report_user_errors", "user_error_types"]
+__all__ = ["ConfigValueError", "check_types", "print_user_error", "report_user_errors", "user_error_types"]
 
 T = TypeVar("T")
 
@@ -64,6 +64,16 @@ def _message(exc: BaseException) -> str:
     return text
 
 
+def print_user_error(prog: str, exc: BaseException) -> int:
+    """Print ``prog: error: message`` (and how to get the traceback) on stderr; return the exit status:
+    1 for a run that failed while training (``NonFiniteLossError``), else 2."""
+    from ev2hands.training.module import NonFiniteLossError
+
+    print(f"{prog}: error: {_message(exc)}", file=sys.stderr, flush=True)
+    print(f"{prog}: (set HYDRA_FULL_ERROR=1 for the traceback)", file=sys.stderr, flush=True)
+    return 1 if isinstance(exc, NonFiniteLossError) else 2
+
+
 def report_user_errors(prog: str, func: Callable[..., T], *args: Any, **kwargs: Any) -> T:
     """Call ``func``; a user error becomes ``prog: error: message`` on stderr and ``SystemExit``."""
     try:
@@ -71,12 +81,7 @@ def report_user_errors(prog: str, func: Callable[..., T], *args: Any, **kwargs: 
     except user_error_types() as exc:
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise
-        from ev2hands.training.module import NonFiniteLossError
-
-        code = 1 if isinstance(exc, NonFiniteLossError) else 2
-        print(f"{prog}: error: {_message(exc)}", file=sys.stderr, flush=True)
-        print(f"{prog}: (set HYDRA_FULL_ERROR=1 for the traceback)", file=sys.stderr, flush=True)
-        raise SystemExit(code) from None
+        raise SystemExit(print_user_error(prog, exc)) from None
 
 
 def check_types(values: dict[str, Any], spec: dict[str, tuple[type, ...]], where: str = "") -> None:

@@ -59,5 +59,7 @@ def run(cfg: DictConfig) -> Any:
 
 @hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="predict")
 def main(cfg: DictConfig) -> None:
-    """Track a recording (see ``docs/tracking.md``)."""
-    run(cfg)
+    """Track a recording (see ``docs/tracking.md``); a user error prints one line (exit status 2)."""
+    from ev2hands._cli import report_user_errors
+
+    report_user_errors("ev2hands.predict", run, cfg)

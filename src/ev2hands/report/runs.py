@@ -18,14 +18,24 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Run", "find_runs", "load_run", "read_metrics_csv"]
+__all__ = ["Run", "find_runs", "load_run", "read_metrics_csv", "read_test_predictions"]
 
 _RUN_FILES = ("run_info.json", "metrics.json")
 
 
+#: Largest run JSON file read (bytes); run files are a few kB.
+MAX_JSON_BYTES = 16 << 20
+
+
 def _read_json(path: Path) -> dict[str, Any]:
+    """A JSON object file of at most :data:`MAX_JSON_BYTES`; ``ValueError`` naming the file otherwise."""
     try:
-        data = json.loads(path.read_text())
+        size = path.stat().st_size
+        if size > MAX_JSON_BYTES:
+            raise ValueError(f"{size:,} bytes, more than the {MAX_JSON_BYTES:,} a run file may hold")
+        data = json.loads(path.read_bytes())
+    except RecursionError as err:
+        raise ValueError(f"{path}: not readable JSON (nested too deeply to be a run file)") from err
     except (OSError, ValueError) as err:
         raise ValueError(f"{path}: not readable JSON ({err})") from err
     if not isinstance(data, dict):
@@ -102,26 +112,85 @@ class Run:
         return p if p.is_file() else None
 
     def predictions(self) -> dict[str, np.ndarray] | None:
-        """``test_predictions.npz`` (``pred_joints``, ``gt_joints``, ``present``, ``action``, ...) or None."""
+        """``test_predictions.npz`` (``pred_joints``, ``gt_joints``, ``present``, ``action``, ...) or None.
+
+        Checked before use (:func:`read_test_predictions`); ``ValueError`` naming the file and the array.
+        """
         p = self.predictions_path
-        if p is None:
-            return None
-        try:
-            with np.load(p, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except (OSError, ValueError) as err:
-            raise ValueError(f"{p}: not a readable test_predictions.npz ({err})") from err
-        for key in ("pred_joints", "gt_joints"):
-            if key not in data:
-                raise ValueError(f"{p}: missing array {key!r}")
-            if data[key].ndim != 4 or data[key].shape[1:] != (2, 21, 3):
-                raise ValueError(f"{p}: {key!r} must be (N,2,21,3) metres, got {data[key].shape}")
-        return data
+        return None if p is None else read_test_predictions(p)
 
     def metric(self, key: str) -> float:
         """A final metric (``test/r_auc``, ...) from ``metrics.json``, else the wandb summary; else NaN."""
         value = self.metrics.get(key, self.wandb.get(key))
         return math.nan if value is None else float(value)
+
+
+#: Arrays of ``test_predictions.npz`` with one row per window, and their per-row shapes.
+_PREDICTION_ROWS = {"pred_joints": (2, 21, 3), "gt_joints": (2, 21, 3), "present": (2,), "pred_present": (2,),
+                    "presence_prob": (2,), "t_end_us": (), "action": ()}  # fmt: skip
+
+
+def read_test_predictions(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """Read and check a ``test_predictions.npz`` (no pickle).
+
+    Every array header's declared size is checked against the bytes the archive holds before anything is
+    loaded; ``pred_joints`` and ``gt_joints`` must be real ``(N,2,21,3)`` metres, the other per-window
+    arrays (:data:`_PREDICTION_ROWS`) have ``N`` rows, ``present`` is boolean and the joints of every hand
+    marked present are finite. Raises ``ValueError`` naming the file and the array.
+    """
+    import zipfile
+    import zlib
+
+    from ev2hands.events.readers.numpy_io import check_numpy_sizes
+
+    path = Path(path)
+    check_numpy_sizes(path)  # names the file; an archive that is not a zip is refused here
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+        raise ValueError(f"{path}: not a readable test_predictions.npz ({err})") from err
+    for key in ("pred_joints", "gt_joints"):
+        if key not in data:
+            raise ValueError(f"{path}: missing array {key!r}")
+        arr = data[key]
+        if arr.ndim != 4 or arr.shape[1:] != (2, 21, 3) or arr.dtype.kind not in "fiu":
+            raise ValueError(
+                f"{path}: {key!r} must be (N,2,21,3) metres (numbers), got {arr.dtype} {arr.shape}"
+            )
+    n = len(data["gt_joints"])
+    for key, row in _PREDICTION_ROWS.items():
+        if key in data and data[key].shape != (n, *row):
+            raise ValueError(
+                f"{path}: {key!r} has shape {data[key].shape}: expected ({', '.join(map(str, (n, *row)))}) "
+                f"(one row per window, as 'gt_joints' has {n})"
+            )
+    if "present" in data:
+        present = data["present"]
+        if present.dtype != bool and not (present.dtype.kind in "iu" and np.isin(present, (0, 1)).all()):
+            raise ValueError(f"{path}: 'present' must be boolean (N,2), got {present.dtype}")
+        present = present.astype(bool)
+    else:
+        present = np.ones((n, 2), bool)
+    for key in ("pred_joints", "gt_joints"):
+        bad = present & ~np.isfinite(data[key]).all(axis=(2, 3))
+        if bad.any():
+            window, hand = (int(i) for i in np.argwhere(bad)[0])
+            raise ValueError(
+                f"{path}: {key!r} holds non-finite joints of a present hand ({int(bad.sum())} hand(s), first "
+                f"at window {window}, {('left', 'right')[hand]} hand): expected finite metres where "
+                "'present' is true"
+            )
+    return data
+
+
+def _mapping_field(info: dict[str, Any], key: str, path: Path) -> dict[str, Any]:
+    value = info.get(key)
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ValueError(f"{path}: field {key!r} is {type(value).__name__}: expected a JSON object")
+    return value
 
 
 def load_run(path: str | os.PathLike[str]) -> Run:
@@ -130,6 +199,8 @@ def load_run(path: str | os.PathLike[str]) -> Run:
     if not path.is_dir():
         raise ValueError(f"{path}: not a run directory")
     info = _read_json(path / "run_info.json") if (path / "run_info.json").is_file() else {}
+    for key in ("switches", "data"):
+        _mapping_field(info, key, path / "run_info.json")
     metrics_raw = _read_json(path / "metrics.json") if (path / "metrics.json").is_file() else {}
     metrics = {}
     for k, v in metrics_raw.items():

@@ -5,6 +5,11 @@ A checkpoint is a Lightning checkpoint of :class:`~ev2hands.training.module.Ev2H
 ``torch.load(..., weights_only=True)`` reads it and nothing in the file can execute code. The network is
 rebuilt by name through :func:`ev2hands.model.build_network` (an allow-list), never from a ``_target_``.
 The hand model (MANO or the stand-in) is not part of the weights.
+
+A checkpoint is untrusted input: every load path (predict, ``Tracker.from_checkpoint``, evaluate,
+``init_from``, resuming with ``ckpt_path``, the test phase) passes its tensors through
+:func:`check_tensors`, which refuses the first one that is not a dense tensor of the expected dtype and
+shape with finite values, naming the file and the tensor.
 """
 
 from __future__ import annotations
@@ -21,6 +26,9 @@ import torch
 __all__ = [
     "CheckpointError",
     "LoadedNetwork",
+    "build_checkpoint_network",
+    "check_tensors",
+    "check_training_checkpoint",
     "load_network",
     "load_weights",
     "network_state_dict",
@@ -75,6 +83,117 @@ def network_state_dict(checkpoint: Mapping[str, Any]) -> dict[str, torch.Tensor]
     return {key[len(NET_PREFIX) :]: value for key, value in state.items() if key.startswith(NET_PREFIX)}
 
 
+def _kind(tensor: torch.Tensor) -> str:
+    return f"{str(tensor.dtype).removeprefix('torch.')} {tuple(tensor.shape)}"
+
+
+def check_tensors(
+    state: Mapping[str, Any],
+    expected: Mapping[str, torch.Tensor],
+    source: str | os.PathLike[str],
+    field: str = "state_dict",
+    prefix: str = "",
+) -> None:
+    """Refuse the first tensor of ``state`` (in ``expected``'s order) that is unfit to load.
+
+    Only keys in both mappings are checked (missing and unexpected keys are :func:`load_weights`'s). A
+    value must be a dense (strided) tensor of ``expected[key]``'s dtype and shape, and hold finite values
+    only when it is floating point or complex.
+
+    Args:
+        state: tensors read from the checkpoint.
+        expected: the tensors they replace (``net.state_dict()`` of the network the checkpoint builds).
+        source: the checkpoint's path (for messages).
+        field, prefix: where the tensors sit in the file, for messages: ``field['<prefix><key>']``.
+
+    Raises:
+        CheckpointError: ``<file>: tensor state_dict['net.x'] ...: expected ...``, one line.
+    """
+    for key, want in expected.items():
+        if key not in state:
+            continue
+        value = state[key]
+        where = f"{source}: tensor {field}[{prefix + key!r}]"
+        if not isinstance(value, torch.Tensor) or value.layout != torch.strided:
+            got = type(value).__name__ if not isinstance(value, torch.Tensor) else f"a {value.layout} tensor"
+            raise CheckpointError(f"{where} is {got}: expected a dense tensor ({_kind(want)})")
+        if value.dtype != want.dtype:
+            raise CheckpointError(f"{where} has dtype {_kind(value)}: expected {_kind(want)}")
+        if tuple(value.shape) != tuple(want.shape):
+            raise CheckpointError(f"{where} has shape {_kind(value)}: expected {_kind(want)}")
+        _check_finite(value, where)
+
+
+def _check_finite(value: torch.Tensor, where: str) -> None:
+    if not (value.is_floating_point() or value.is_complex()):
+        return
+    finite = torch.isfinite(value)
+    if bool(finite.all()):
+        return
+    bad = int((~finite).sum())
+    kinds = [name for name, mask in (("NaN", torch.isnan(value)), ("inf", torch.isinf(value))) if mask.any()]
+    raise CheckpointError(
+        f"{where} holds {bad} non-finite value(s) ({' and '.join(kinds)}) of {value.numel()}: "
+        "expected finite weights (the run that wrote it diverged, or the file was altered)"
+    )
+
+
+def _check_nested_finite(node: Any, source: str | os.PathLike[str], where: str) -> None:
+    """Finite values in every floating-point tensor below ``node`` (dicts and lists)."""
+    if isinstance(node, torch.Tensor):
+        _check_finite(node, f"{source}: tensor {where}")
+    elif isinstance(node, Mapping):
+        for key, value in node.items():
+            _check_nested_finite(value, source, f"{where}[{key!r}]")
+    elif isinstance(node, (list, tuple)):
+        for index, value in enumerate(node):
+            _check_nested_finite(value, source, f"{where}[{index}]")
+
+
+def check_training_checkpoint(
+    checkpoint: Mapping[str, Any], module: torch.nn.Module, source: str | os.PathLike[str]
+) -> None:
+    """Check a checkpoint that Lightning will load into ``module`` (resume, the test phase).
+
+    The ``state_dict`` must hold exactly ``module``'s tensors (names, dtypes, shapes), all finite, and every
+    floating-point tensor of ``optimizer_states`` must be finite. Raises :class:`CheckpointError`.
+    """
+    state = checkpoint["state_dict"]
+    own = module.state_dict()
+    missing = [k for k in own if k not in state]
+    unexpected = [k for k in state if k not in own]
+    for label, keys in (("is missing", missing), ("is not in the network", unexpected)):
+        if keys:
+            more = f" (and {len(keys) - 1} more)" if len(keys) > 1 else ""
+            raise CheckpointError(
+                f"{source}: tensor state_dict[{keys[0]!r}] {label}{more}: expected the tensors of the "
+                f"network this run builds ({_describe(getattr(module, 'hparams', {}).get('net'))})"
+            )
+    check_tensors(state, own, source)
+    _check_nested_finite(checkpoint.get("optimizer_states") or [], source, "optimizer_states")
+
+
+def build_checkpoint_network(
+    checkpoint: Mapping[str, Any], source: str | os.PathLike[str]
+) -> torch.nn.Module:
+    """The network that the checkpoint's ``hyper_parameters.net`` describes (through the allow-list).
+
+    Raises:
+        CheckpointError: naming the file and the field (``hyper_parameters.net.name`` for an unknown
+            network, else ``hyper_parameters.net``).
+    """
+    from ev2hands.model import NETWORKS, build_network
+
+    config = checkpoint["hyper_parameters"]["net"]
+    field = "hyper_parameters.net"
+    if isinstance(config, Mapping) and config.get("name") not in NETWORKS:
+        field += ".name"
+    try:
+        return build_network(dict(config))
+    except (ValueError, TypeError) as exc:
+        raise CheckpointError(f"{source}: field '{field}' does not describe a network ({exc})") from exc
+
+
 def _describe(config: Mapping[str, Any] | None) -> str:
     if not config:
         return "unknown network"
@@ -96,20 +215,28 @@ def load_weights(
         net: the network to fill.
         state: tensors keyed like ``net.state_dict()``.
         source: the checkpoint's path (for messages).
-        strict: raise :class:`CheckpointError` on any missing, unexpected or differently shaped tensor; with
-            ``False`` load the tensors that fit and return the rest.
+        strict: raise :class:`CheckpointError` on any missing, unexpected or differently shaped (or typed)
+            tensor; with ``False`` load the tensors that fit and return the rest. Either way every tensor
+            loaded must be finite (:func:`check_tensors`).
         source_config, target_config: network configs, compared in the message (representation / variant).
 
     Returns:
-        ``{"missing": [...], "unexpected": [...], "shape": [...]}`` (empty lists when everything matched).
+        ``{"missing": [...], "unexpected": [...], "shape": [...]}`` (empty lists when everything matched;
+        with ``strict=False`` ``shape`` also lists the tensors of another dtype).
     """
     own = net.state_dict()
+    for key, value in state.items():
+        if not isinstance(value, torch.Tensor):
+            where = f"{source}: tensor state_dict[{NET_PREFIX + key!r}]"
+            raise CheckpointError(f"{where} is {type(value).__name__}: expected a tensor")
     missing = sorted(set(own) - set(state))
     unexpected = sorted(set(state) - set(own))
     shape = sorted(k for k in set(own) & set(state) if tuple(own[k].shape) != tuple(state[k].shape))
+    if not strict:  # another dtype is skipped like another shape
+        shape = sorted(set(shape) | {k for k in set(own) & set(state) if own[k].dtype != state[k].dtype})
     report = {"missing": missing, "unexpected": unexpected, "shape": shape}
     if strict and (missing or unexpected or shape):
-        lines = [f"{source}: checkpoint does not fit the network"]
+        lines = [f"{source}: checkpoint does not fit the network: {_first_misfit(state, own)}"]
         if source_config is not None or target_config is not None:
             lines.append(f"  checkpoint: {_describe(source_config)}")
             lines.append(f"  network:    {_describe(target_config)}")
@@ -123,15 +250,29 @@ def load_weights(
             if keys:
                 lines.append(f"  {len(keys)} {label}: {', '.join(keys[:8])}{' ...' if len(keys) > 8 else ''}")
         if shape:
-            shown = [f"{k} {tuple(state[k].shape)} vs {tuple(own[k].shape)}" for k in shape[:8]]
+            shown = [f"{k} {tuple(state[k].shape)}, expected {tuple(own[k].shape)}" for k in shape[:8]]
             lines.append(
                 f"  {len(shape)} with another shape: {'; '.join(shown)}{' ...' if len(shape) > 8 else ''}"
             )
         lines.append("  (use strict_init=false to load only the matching tensors)")
         raise CheckpointError("\n".join(lines))
     fitting = {k: v for k, v in state.items() if k in own and k not in shape}
+    check_tensors(fitting, own, source, prefix=NET_PREFIX)
     net.load_state_dict(fitting, strict=False)
     return report
+
+
+def _first_misfit(state: Mapping[str, torch.Tensor], own: Mapping[str, torch.Tensor]) -> str:
+    """The first tensor (in the network's order) that is missing or has another shape, else the first
+    unexpected one: ``tensor state_dict['net.x'] ...: expected ...``."""
+    for key, want in own.items():
+        where = f"tensor state_dict[{NET_PREFIX + key!r}]"
+        if key not in state:
+            return f"{where} is missing: expected {_kind(want)}"
+        if tuple(state[key].shape) != tuple(want.shape):
+            return f"{where} has shape {_kind(state[key])}: expected {_kind(want)}"
+    extra = next(k for k in state if k not in own)
+    return f"tensor state_dict[{NET_PREFIX + extra!r}] is not in the network"
 
 
 @dataclass
@@ -152,17 +293,10 @@ def load_network(path: str | os.PathLike[str], map_location: str | torch.device 
     ``.representation`` is the input it expects (``name`` ec|raw|lnes, ``num_points``, ``counts``,
     ``window_us`` for LNES), ``.camera`` the training camera (``width``, ``height``, ``K``) or ``None``.
     """
-    from ev2hands.model import build_network
-
     checkpoint = read_checkpoint(path, map_location=map_location)
     hparams = dict(checkpoint["hyper_parameters"])
     net_config = dict(hparams["net"])
-    try:
-        net = build_network(net_config)
-    except (ValueError, TypeError) as exc:
-        raise CheckpointError(
-            f"{path}: field 'hyper_parameters.net' does not describe a network ({exc})"
-        ) from exc
+    net = build_checkpoint_network(checkpoint, path)
     load_weights(net, network_state_dict(checkpoint), path, strict=True, source_config=net_config,
                  target_config=net_config)  # fmt: skip
     net.to(map_location).eval()

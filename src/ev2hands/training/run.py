@@ -139,10 +139,24 @@ def _init_from(module: Any, path: str, strict: bool) -> dict[str, list[str]]:
     return report
 
 
-def _best_checkpoint(trainer: Any) -> str | None:
+def _best_checkpoint(trainer: Any, output_dir: Path) -> str | None:
+    """The best validation checkpoint, only when it is a file of this run's own ``checkpoints/`` folder.
+
+    ``best_model_path`` comes back from a resumed checkpoint's callback state, which can name any file
+    (another run's ``best.ckpt``); anything outside ``<output_dir>/checkpoints`` is ignored (with a
+    warning) and the final weights are tested instead.
+    """
     callback = getattr(trainer, "checkpoint_callback", None)
-    best = getattr(callback, "best_model_path", "") if callback is not None else ""
-    return best if best and Path(best).is_file() else None
+    best = str(getattr(callback, "best_model_path", "") or "") if callback is not None else ""
+    if not best:
+        return None
+    own = (output_dir / "checkpoints").resolve()
+    path = Path(best).resolve()
+    if path.parent != own or not path.is_file():
+        log.warning("test: best_model_path %s is not a checkpoint of this run (%s): the final weights are "
+                    "tested", best, own)  # fmt: skip
+        return None
+    return str(path)
 
 
 def _ensure_last_checkpoint(trainer: Any, output_dir: Path) -> Path:
@@ -174,7 +188,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
     import lightning as L
     from hydra.utils import instantiate
 
-    from .checkpoint import read_checkpoint
+    from .checkpoint import check_training_checkpoint, read_checkpoint
     from .module import NonFiniteLossError
 
     output_dir = resolve_output_dir(cfg)
@@ -187,7 +201,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
         camera = _camera_of(datamodule)
         module = build_module(cfg, camera)
         if cfg.get("ckpt_path"):
-            read_checkpoint(cfg.ckpt_path)  # clear errors before Lightning touches it
+            # clear errors before Lightning touches it: layout, tensors, finite weights and optimiser state
+            check_training_checkpoint(read_checkpoint(cfg.ckpt_path), module, cfg.ckpt_path)
         if cfg.get("init_from"):
             _init_from(module, str(cfg.init_from), bool(cfg.get("strict_init", True)))
         prior = None
@@ -216,7 +231,9 @@ def train(cfg: DictConfig) -> dict[str, float]:
             _ensure_last_checkpoint(trainer, output_dir)
         metrics: dict[str, float] = {}
         if cfg.get("test", True):
-            best = _best_checkpoint(trainer) if cfg.get("train", True) else None
+            best = _best_checkpoint(trainer, output_dir) if cfg.get("train", True) else None
+            if best is not None:
+                check_training_checkpoint(read_checkpoint(best), module, best)
             trainer.test(module, datamodule=datamodule, ckpt_path=best, weights_only=True)
             metrics = write_run_files(output_dir, module, prior)
             metrics["best_checkpoint"] = best or ""  # type: ignore[assignment]
@@ -318,6 +335,38 @@ def _apply_checkpoint_windows(
         )
 
 
+def _module_from_checkpoint(checkpoint: Mapping[str, Any], path: Path) -> Any:
+    """The :class:`Ev2HandsModule` of a checkpoint's ``hyper_parameters`` (weights not loaded yet).
+
+    Raises ``CheckpointError`` naming the file and the field that does not describe a module.
+    """
+    from .checkpoint import CheckpointError, build_checkpoint_network
+    from .module import Ev2HandsModule
+
+    hparams = checkpoint["hyper_parameters"]
+    build_checkpoint_network(checkpoint, path)  # names hyper_parameters.net(.name)
+    kinds = {"loss": Mapping, "optimizer": Mapping, "scheduler": Mapping, "representation": Mapping,
+             "camera": Mapping, "run": Mapping, "presence_threshold": (int, float)}  # fmt: skip
+    for key, kind in kinds.items():
+        value = hparams.get(key)
+        if value is not None and (not isinstance(value, kind) or isinstance(value, bool)):
+            raise CheckpointError(
+                f"{path}: field 'hyper_parameters.{key}' is {type(value).__name__}: expected "
+                f"{'a number' if key == 'presence_threshold' else 'a mapping'}"
+            )
+    try:
+        return Ev2HandsModule(
+            net=hparams["net"], loss=hparams.get("loss") or {"mode": "synthetic"},
+            optimizer=hparams.get("optimizer"), scheduler=hparams.get("scheduler"),
+            representation=hparams.get("representation"), camera=hparams.get("camera"),
+            presence_threshold=float(hparams.get("presence_threshold", 0.5)), run=hparams.get("run"),
+        )  # fmt: skip
+    except (ValueError, TypeError, KeyError) as exc:
+        raise CheckpointError(
+            f"{path}: field 'hyper_parameters.loss' does not describe the losses ({exc})"
+        ) from exc
+
+
 def evaluate(cfg: DictConfig) -> dict[str, float]:
     """Re-test ``cfg.ckpt_path`` on ``cfg.data``'s test split into ``metrics.json`` and predictions.
 
@@ -328,12 +377,15 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     """
     from hydra.utils import instantiate
 
-    from .checkpoint import read_checkpoint
-    from .module import Ev2HandsModule
+    from .checkpoint import load_weights, network_state_dict, read_checkpoint
 
     checkpoint_path = Path(str(cfg.ckpt_path))
     checkpoint = read_checkpoint(checkpoint_path)
     hparams = checkpoint["hyper_parameters"]
+    # field and tensor errors before any data is read
+    module = _module_from_checkpoint(checkpoint, checkpoint_path)
+    load_weights(module.net, network_state_dict(checkpoint), checkpoint_path, strict=True,
+                 source_config=hparams["net"], target_config=module.hparams["net"])  # fmt: skip
     representation = dict(hparams.get("representation") or {})
     data_cfg = OmegaConf.to_container(cfg.data, resolve=False)
     assert isinstance(data_cfg, dict)
@@ -351,16 +403,6 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     datamodule.prepare_data()
     output_dir = Path(cfg.output_dir) if cfg.get("output_dir") else checkpoint_path.parent.parent / "eval"
     output_dir.mkdir(parents=True, exist_ok=True)
-    module = Ev2HandsModule(
-        net=hparams["net"], loss=hparams.get("loss") or {"mode": "synthetic"},
-        optimizer=hparams.get("optimizer"), scheduler=hparams.get("scheduler"), representation=representation,
-        camera=hparams.get("camera"), presence_threshold=float(hparams.get("presence_threshold", 0.5)),
-        run=hparams.get("run"),
-    )  # fmt: skip
-    from .checkpoint import load_weights, network_state_dict
-
-    load_weights(module.net, network_state_dict(checkpoint), checkpoint_path, strict=True,
-                 source_config=hparams["net"], target_config=module.hparams["net"])  # fmt: skip
     loggers = _instantiate_dict(cfg.get("logger"), "logger")
     trainer = instantiate(
         cfg.trainer, logger=loggers or False, callbacks=[], default_root_dir=str(output_dir)
