@@ -54,6 +54,14 @@ def test_metrics_json_nested_200000_deep(sweep: Path, capsys) -> None:
     _expect_error(sweep, rf"{RUN}/metrics\.json: not readable JSON \(nested too deeply", capsys)
 
 
+def test_oversized_json_is_refused_unread(sweep: Path, capsys, monkeypatch) -> None:
+    from ev2hands.report import runs
+
+    monkeypatch.setattr(runs, "MAX_JSON_BYTES", 250)
+    (sweep / RUN / "metrics.json").write_text('{"test/r_auc": 0.5, "pad": "' + "x" * 300 + '"}')
+    _expect_error(sweep, rf"{RUN}/metrics\.json: not readable JSON \(3\d\d bytes, more than the 250", capsys)
+
+
 def test_npz_member_declaring_1e10_rows(sweep: Path, capsys) -> None:
     """The header of ``pred_joints.npy`` declares (1e10, 2, 21, 3) float64 (9.17 TiB); 1 kB follows."""
     good = predictions(0, 10.0)

@@ -174,14 +174,31 @@ def test_evaluate_names_file_and_field_of_an_unknown_network(good_checkpoint, co
     assert "unknown network name 'os.system'" in message
 
 
-def test_evaluate_names_file_and_field_of_a_bad_loss(good_checkpoint, compose_train, train_dataset, tmp_path):
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("loss", None, r"field 'hyper_parameters\.loss' does not describe the losses \(.*no_such_argument"),
+        ("optimizer", ["adam"], r"field 'hyper_parameters\.optimizer' is list: expected a mapping"),
+        (
+            "presence_threshold",
+            "high",
+            r"field 'hyper_parameters\.presence_threshold' is str: expected a number",
+        ),
+    ],
+)
+def test_evaluate_names_file_and_field_of_bad_hyper_parameters(
+    field, value, message, good_checkpoint, compose_train, train_dataset, tmp_path
+) -> None:
     checkpoint = torch.load(good_checkpoint, weights_only=True)
-    checkpoint["hyper_parameters"]["loss"]["no_such_argument"] = 1
-    bad = tmp_path / "loss.ckpt"
+    if value is None:
+        checkpoint["hyper_parameters"]["loss"]["no_such_argument"] = 1
+    else:
+        checkpoint["hyper_parameters"][field] = value
+    bad = tmp_path / f"{field}.ckpt"
     torch.save(checkpoint, bad)
     cfg = compose_train(f"data.root={train_dataset}", f"ckpt_path={bad}", f"output_dir={tmp_path / 'e'}",
                         config="eval", fast=False)  # fmt: skip
-    with pytest.raises(CheckpointError, match=r"loss\.ckpt: field 'hyper_parameters\.loss'"):
+    with pytest.raises(CheckpointError, match=rf"{field}\.ckpt: {message}"):
         evaluate(cfg)
 
 
