@@ -241,3 +241,21 @@ def test_resumed_run_never_tests_another_runs_best_checkpoint(
         tmp_path / "resumed" / "checkpoints"
     )
     assert str(other) not in str(tested[0]) and str(other) != metrics["best_checkpoint"]
+
+
+def test_non_finite_predictions_of_a_present_hand_blame_the_network() -> None:
+    """A network whose outputs overflow (finite weights): the evaluation says so instead of the metric's
+    "mark missing hands with present=False" advice about ground truth."""
+    from ev2hands.training.evaluation import NonFinitePredictionError, PredictionRecorder
+
+    recorder = PredictionRecorder()
+    joints = torch.zeros(4, 2, 21, 3) + 0.5
+    joints[2, 1, 7] = float("inf")
+    present = torch.ones(4, 2, dtype=torch.bool)
+    recorder.update({"joints": joints}, {"joints": torch.zeros(4, 2, 21, 3) + 0.5, "present": present}, 0.5)
+    with pytest.raises(NonFinitePredictionError, match=r"1 of 4 windows \(first: window 2, right hand\)"):
+        recorder.compute()
+    recorder.reset()
+    present[2, 1] = False
+    recorder.update({"joints": joints}, {"joints": torch.zeros(4, 2, 21, 3) + 0.5, "present": present}, 0.5)
+    assert recorder.compute()["mpjpe_mm"] == pytest.approx(0.0)

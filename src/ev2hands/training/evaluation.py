@@ -8,11 +8,15 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["SEG_CLASSES", "PredictionRecorder"]
+__all__ = ["SEG_CLASSES", "NonFinitePredictionError", "PredictionRecorder"]
 
 #: Segmentation classes scored by ``seg_acc`` / ``seg_miou`` (background, left, right); label 3 (a mixed
 #: pixel or noise, the "no class" key) and unlabelled points are not scored (ev2hands.metrics.segmentation).
 SEG_CLASSES = (0, 1, 2)
+
+
+class NonFinitePredictionError(ValueError):
+    """The network predicted NaN/inf joints for a hand that is present: its weights are unusable."""
 
 
 class PredictionRecorder:
@@ -89,11 +93,22 @@ class PredictionRecorder:
 
     def compute(self, faces: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, float]:
         """Fixed-name metrics: pose (``r_auc``, ``rr_auc``, ``abs_auc``, ``*_auc_50``, ``mpjpe_mm``,
-        ``mrrpe_mm``), ``coll_pct`` (needs ``faces``), ``seg_acc``, ``seg_miou``, ``presence_acc``."""
+        ``mrrpe_mm``), ``coll_pct`` (needs ``faces``), ``seg_acc``, ``seg_miou``, ``presence_acc``.
+
+        Raises :class:`NonFinitePredictionError` when a present hand's predicted joints are not finite
+        (instead of the metric's "mark missing hands" message, which is about ground truth)."""
         from ev2hands.metrics import pose_metrics
 
         data = self.arrays()
         metrics: dict[str, float] = {}
+        bad = data["present"] & ~np.isfinite(data["pred_joints"]).all(axis=(2, 3))
+        if bad.any():
+            window, hand = (int(i) for i in np.argwhere(bad)[0])
+            raise NonFinitePredictionError(
+                f"the network predicted non-finite joints for {int(bad.any(1).sum())} of {len(bad)} windows "
+                f"(first: window {window}, {('left', 'right')[hand]} hand): its weights are unusable "
+                "(they overflow, or the run diverged)"
+            )
         if len(data["pred_joints"]):
             metrics.update(pose_metrics(data["pred_joints"], data["gt_joints"], data["present"]))
             metrics["presence_acc"] = float((data["pred_present"] == data["present"]).mean())
