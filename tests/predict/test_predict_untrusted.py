@@ -92,3 +92,35 @@ def test_python_m_predict_prints_one_line_and_no_traceback(tmp_path: Path) -> No
     for case, (recording, ckpt, expected) in _hostile_inputs(tmp_path).items():
         proc = _predict(f"input={recording}", f"ckpt_path={ckpt}", f"output_dir={tmp_path / case}")
         _assert_one_line(proc, *expected)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        (
+            "representation",
+            {"name": "os.system"},
+            r"'hyper_parameters\.representation\.name' is 'os\.system'",
+        ),
+        ("representation", {"name": "raw"}, r"'hyper_parameters\.representation\.name' is 'raw' \(4 input"),
+        ("representation", {"name": "ec", "num_points": "many"}, r"representation\.num_points' is 'many'"),
+        ("representation", ["ec"], r"'hyper_parameters\.representation' is list: expected a mapping"),
+        (
+            "camera",
+            {"width": -1, "height": 260, "K": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]},
+            r"camera\.width' is -1",
+        ),
+        ("camera", {"width": 346, "height": 260, "K": [[1, 0], [0, 1]]}, r"camera\.K' must be a finite 3x3"),
+        ("camera", {"width": 346, "height": 260, "K": "eye"}, r"camera\.K' is not a 3x3 matrix"),
+    ],
+)
+def test_checkpoint_input_fields_name_the_file_and_field(field, value, message, tmp_path: Path) -> None:
+    from ev2hands.predict import Tracker
+    from ev2hands.training.checkpoint import CheckpointError
+
+    ckpt = _checkpoint(tmp_path / "c.ckpt", nan=False)
+    checkpoint = torch.load(ckpt, weights_only=True)
+    checkpoint["hyper_parameters"][field] = value
+    torch.save(checkpoint, ckpt)
+    with pytest.raises(CheckpointError, match=rf"c\.ckpt: field .*{message}"):
+        Tracker.from_checkpoint(ckpt)

@@ -27,6 +27,7 @@ __all__ = [
     "CheckpointError",
     "LoadedNetwork",
     "build_checkpoint_network",
+    "check_inputs",
     "check_tensors",
     "check_training_checkpoint",
     "load_network",
@@ -38,6 +39,8 @@ __all__ = [
 
 #: Prefix of the network's tensors in the LightningModule's ``state_dict``.
 NET_PREFIX = "net."
+#: Input channels of each representation a checkpoint may name (``hyper_parameters.representation.name``).
+REPRESENTATION_CHANNELS = {"ec": 5, "raw": 4, "lnes": 2}
 
 
 class CheckpointError(ValueError):
@@ -194,6 +197,61 @@ def build_checkpoint_network(
         raise CheckpointError(f"{source}: field '{field}' does not describe a network ({exc})") from exc
 
 
+def _positive_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value > 0
+
+
+def check_inputs(hparams: Mapping[str, Any], net: torch.nn.Module, source: str | os.PathLike[str]) -> None:
+    """Check the checkpoint fields that say what the network reads: ``hyper_parameters.representation``
+    (``name`` of :data:`REPRESENTATION_CHANNELS` matching the network's ``in_channels``; ``num_points``,
+    ``window_us`` positive integers; ``counts`` a string) and ``hyper_parameters.camera`` (``None`` or
+    ``width``, ``height`` positive integers and a finite 3×3 ``K``). Raises :class:`CheckpointError`."""
+    rep = hparams.get("representation")
+    field = "hyper_parameters.representation"
+    if not isinstance(rep, Mapping):
+        raise CheckpointError(f"{source}: field '{field}' is {type(rep).__name__}: expected a mapping")
+    name = rep.get("name")
+    if name not in REPRESENTATION_CHANNELS:
+        raise CheckpointError(
+            f"{source}: field '{field}.name' is {name!r}: expected one of {sorted(REPRESENTATION_CHANNELS)}"
+        )
+    channels = getattr(net, "in_channels", None)
+    if channels is not None and int(channels) != REPRESENTATION_CHANNELS[name]:
+        raise CheckpointError(
+            f"{source}: field '{field}.name' is {name!r} ({REPRESENTATION_CHANNELS[name]} input channels) "
+            f"but the network takes {channels}: the checkpoint was trained on another representation"
+        )
+    for key in ("num_points", "window_us"):
+        if key in rep and not _positive_int(rep[key]):
+            raise CheckpointError(
+                f"{source}: field '{field}.{key}' is {rep[key]!r}: expected a positive integer"
+            )
+    if "counts" in rep and not isinstance(rep["counts"], str):
+        raise CheckpointError(f"{source}: field '{field}.counts' is {rep['counts']!r}: expected a string")
+    camera = hparams.get("camera")
+    if camera is None:
+        return
+    field = "hyper_parameters.camera"
+    if not isinstance(camera, Mapping):
+        raise CheckpointError(
+            f"{source}: field '{field}' is {type(camera).__name__}: expected a mapping or null"
+        )
+    for key in ("width", "height"):
+        value = camera.get(key)
+        if not _positive_int(value):
+            raise CheckpointError(
+                f"{source}: field '{field}.{key}' is {value!r}: expected a positive integer"
+            )
+    try:
+        K = torch.as_tensor(camera.get("K"), dtype=torch.float64)
+    except (TypeError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(f"{source}: field '{field}.K' is not a 3x3 matrix of numbers ({exc})") from exc
+    if tuple(K.shape) != (3, 3) or not bool(torch.isfinite(K).all()):
+        raise CheckpointError(
+            f"{source}: field '{field}.K' must be a finite 3x3 matrix, got shape {tuple(K.shape)}"
+        )
+
+
 def _describe(config: Mapping[str, Any] | None) -> str:
     if not config:
         return "unknown network"
@@ -297,6 +355,7 @@ def load_network(path: str | os.PathLike[str], map_location: str | torch.device 
     hparams = dict(checkpoint["hyper_parameters"])
     net_config = dict(hparams["net"])
     net = build_checkpoint_network(checkpoint, path)
+    check_inputs(hparams, net, path)
     load_weights(net, network_state_dict(checkpoint), path, strict=True, source_config=net_config,
                  target_config=net_config)  # fmt: skip
     net.to(map_location).eval()

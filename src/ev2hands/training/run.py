@@ -340,13 +340,13 @@ def _module_from_checkpoint(checkpoint: Mapping[str, Any], path: Path) -> Any:
 
     Raises ``CheckpointError`` naming the file and the field that does not describe a module.
     """
-    from .checkpoint import CheckpointError, build_checkpoint_network
+    from .checkpoint import CheckpointError, build_checkpoint_network, check_inputs
     from .module import Ev2HandsModule
 
     hparams = checkpoint["hyper_parameters"]
-    build_checkpoint_network(checkpoint, path)  # names hyper_parameters.net(.name)
-    kinds = {"loss": Mapping, "optimizer": Mapping, "scheduler": Mapping, "representation": Mapping,
-             "camera": Mapping, "run": Mapping, "presence_threshold": (int, float)}  # fmt: skip
+    check_inputs(hparams, build_checkpoint_network(checkpoint, path), path)  # net, representation, camera
+    kinds = {"loss": Mapping, "optimizer": Mapping, "scheduler": Mapping, "run": Mapping,
+             "presence_threshold": (int, float)}  # fmt: skip
     for key, kind in kinds.items():
         value = hparams.get(key)
         if value is not None and (not isinstance(value, kind) or isinstance(value, bool)):
