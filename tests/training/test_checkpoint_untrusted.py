@@ -259,3 +259,12 @@ def test_non_finite_predictions_of_a_present_hand_blame_the_network() -> None:
     present[2, 1] = False
     recorder.update({"joints": joints}, {"joints": torch.zeros(4, 2, 21, 3) + 0.5, "present": present}, 0.5)
     assert recorder.compute()["mpjpe_mm"] == pytest.approx(0.0)
+
+
+def test_state_dict_keys_that_are_not_names_are_refused(good_checkpoint: Path, tmp_path: Path) -> None:
+    checkpoint = torch.load(good_checkpoint, weights_only=True)
+    checkpoint["state_dict"][None] = torch.zeros(1)
+    bad = tmp_path / "none_key.ckpt"
+    torch.save(checkpoint, bad)
+    with pytest.raises(CheckpointError, match=r"none_key\.ckpt: field 'state_dict' has the key None"):
+        load_network(bad)

@@ -71,6 +71,11 @@ def read_checkpoint(path: str | os.PathLike[str], map_location: str | torch.devi
         raise CheckpointError(f"{path}: not a readable torch checkpoint ({exc})") from exc
     if not isinstance(checkpoint, dict) or not isinstance(checkpoint.get("state_dict"), Mapping):
         raise CheckpointError(f"{path}: field 'state_dict' is missing: not a Lightning checkpoint")
+    odd = [k for k in checkpoint["state_dict"] if not isinstance(k, str)]
+    if odd:
+        raise CheckpointError(
+            f"{path}: field 'state_dict' has the key {odd[0]!r}: expected tensor names (strings)"
+        )
     hparams = checkpoint.get("hyper_parameters")
     if not isinstance(hparams, Mapping) or not isinstance(hparams.get("net"), Mapping):
         raise CheckpointError(
@@ -100,8 +105,8 @@ def check_tensors(
     """Refuse the first tensor of ``state`` (in ``expected``'s order) that is unfit to load.
 
     Only keys in both mappings are checked (missing and unexpected keys are :func:`load_weights`'s). A
-    value must be a dense (strided) tensor of ``expected[key]``'s dtype and shape, and hold finite values
-    only when it is floating point or complex.
+    value must be a dense (strided) tensor of ``expected[key]``'s dtype and shape whose values, when it is
+    floating point or complex, are all finite.
 
     Args:
         state: tensors read from the checkpoint.
@@ -173,7 +178,10 @@ def check_training_checkpoint(
                 f"network this run builds ({_describe(getattr(module, 'hparams', {}).get('net'))})"
             )
     check_tensors(state, own, source)
-    _check_nested_finite(checkpoint.get("optimizer_states") or [], source, "optimizer_states")
+    try:
+        _check_nested_finite(checkpoint.get("optimizer_states") or [], source, "optimizer_states")
+    except RecursionError as exc:
+        raise CheckpointError(f"{source}: field 'optimizer_states' is nested too deeply") from exc
 
 
 def build_checkpoint_network(
