@@ -41,6 +41,7 @@ def test_predictions_npz_layout(recording, tmp_path) -> None:
     assert not pred["valid"].all() and pred["valid"].any()  # the gap is "no data"
     assert pred["meta"]["recording_camera"]["width"] == 346 and pred["meta"]["window_us"] == 2000
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == [
+        "completion.json",
         "predictions.npz",
         "summary.json",
     ]

@@ -17,6 +17,9 @@ from .camera import CameraSpec, camera_from_config
 from .outputs import (
     PredictionAccumulator,
     atomic_file,
+    begin_output_set,
+    expand_gaps,
+    finish_output_set,
     hand_faces,
     write_meshes,
     write_predictions_npz,
@@ -42,7 +45,10 @@ class TrackOutputs:
     table: Path | None = None
     meshes: Path | None = None
     video: Path | None = None
-    num_steps: int = 0
+    completion: Path | None = None  # completion.json, written last (outputs.check_output_set)
+    run_id: str = ""
+    num_steps: int = 0  # window steps covered, rows and no-data spans
+    num_gap_steps: int = 0  # steps of the no-data spans (no rows; predictions.npz gap_*)
     num_valid: int = 0
     present_rate: tuple[float, float] = (0.0, 0.0)  # share of valid steps with the hand present
     any_present_rate: float = 0.0  # share of valid steps with at least one hand present
@@ -54,8 +60,9 @@ class TrackOutputs:
 
     def summary(self) -> str:
         """A short human-readable summary (printed by the CLI)."""
+        gaps = f", {self.num_gap_steps} in no-data spans" if self.num_gap_steps else ""
         lines = [
-            f"tracked {self.num_steps} steps ({self.num_valid} with data) in {self.wall_s:.1f} s: "
+            f"tracked {self.num_steps} steps ({self.num_valid} with data{gaps}) in {self.wall_s:.1f} s: "
             f"{self.windows_per_s:,.0f} windows/s, real-time factor {self.realtime_factor:.2f}",
             f"hands present: left {self.present_rate[0]:.1%}, right {self.present_rate[1]:.1%} "
             "of steps with data",
@@ -96,14 +103,17 @@ def _frames_for_video(
     points: dict[int, np.ndarray],
     vertices: dict[int, np.ndarray],
     gt: dict[str, np.ndarray] | None,
+    row_index: np.ndarray,
 ) -> list[np.ndarray]:
+    """Frames of the kept steps; ``row_index (T,)`` the window index of each row of ``pred``."""
     from .video import render_panels
 
     faces = hand_faces()
     frames = []
     t_all = pred["t_us"]
-    for k in sorted(set(points) | set(vertices)):
-        if k >= len(t_all):
+    for step in sorted(set(points) | set(vertices)):
+        k = int(np.searchsorted(row_index, step))
+        if k >= len(t_all) or row_index[k] != step:
             continue
         gt_j = gt_p = None
         if gt is not None and len(gt["t_us"]):
@@ -112,8 +122,8 @@ def _frames_for_video(
             gt_j, gt_p = gt["joints"][g], gt.get("present", np.ones((len(gt["t_us"]), 2), bool))[g]
         frames.append(
             render_panels(
-                int(t_all[k]), points.get(k), vertices.get(k), pred["present"][k], tracker.training_camera,
-                faces, joints=pred["joints"][k], gt_joints=gt_j, gt_present=gt_p,
+                int(t_all[k]), points.get(step), vertices.get(step), pred["present"][k],
+                tracker.training_camera, faces, joints=pred["joints"][k], gt_joints=gt_j, gt_present=gt_p,
                 valid=bool(pred["valid"][k]), t_offset_us=int(t_all[0]) - tracker.window_us,
             )
         )  # fmt: skip
@@ -139,6 +149,7 @@ def track_recording(
     chunk_events: int = 1 << 18,
     read_options: dict[str, Any] | None = None,
     tracker_options: dict[str, Any] | None = None,
+    dense_table: bool = False,
 ) -> TrackOutputs:
     """Track an event recording and write ``<output_dir>/predictions.npz`` (+ table, meshes, video).
 
@@ -147,7 +158,8 @@ def track_recording(
         ckpt_path: training checkpoint (``ev2hands.training.checkpoint``); or pass a ready ``tracker``.
         camera: the recording's camera (``width``, ``height``, ``K`` or ``fx/fy/cx/cy``); default: size and
             intrinsics from the file where stored, else the same-vertical-FoV rule (``docs/tracking.md``).
-        table: ``"csv"`` or ``"parquet"`` → ``predictions.csv`` / ``.parquet``.
+        table: ``"csv"`` or ``"parquet"`` → ``predictions.csv`` / ``.parquet``: the stored rows, or with
+            ``dense_table`` one row per step, no-data spans expanded (memory grows with the time span).
         meshes: ``"ply"``/``"obj"`` → ``meshes/`` (one file per kept frame), ``"glb"`` → ``meshes.glb``;
             every ``mesh_every``-th step with a present hand.
         video: file name in ``output_dir`` (``.gif``/``.mp4``) or None; ``playback_rate`` recording seconds
@@ -156,6 +168,10 @@ def track_recording(
         tracker_options: keyword arguments of :class:`Tracker` (window rule, smoothing, batch size, ...).
 
     Nothing is written unless the whole recording was tracked (each file appears atomically at the end).
+    The files form one set: ``completion.json`` (run id, each file's size and sha256) is removed before the
+    first and written after the last, so :func:`~ev2hands.predict.outputs.load_predictions` refuses a
+    folder a run was killed in (old and new files side by side); stale temporaries of killed runs are
+    removed. Long silences are no-data spans, not rows (``predictions.npz`` ``gap_*``, ``docs/tracking.md``).
     """
     from tqdm import tqdm
 
@@ -245,7 +261,9 @@ def track_recording(
     wall = time.perf_counter() - wall0
     t0 = time.perf_counter()
     arrays = acc.arrays(tracker._num_pca)
+    run_id, previous = begin_output_set(output_dir)  # from here on the folder reads as incomplete
     meta = {
+        "run_id": run_id,
         "input": str(input),
         "ckpt_path": None if ckpt_path is None else str(ckpt_path),
         "representation": tracker.representation,
@@ -263,9 +281,10 @@ def track_recording(
         "hands": ["left", "right"],
         "num_dropped_events": tracker.mapping.num_dropped if tracker.mapping else 0,
     }
-    out = TrackOutputs(output_dir=output_dir, predictions=output_dir / "predictions.npz")
+    out = TrackOutputs(output_dir=output_dir, predictions=output_dir / "predictions.npz", run_id=run_id)
     if table:
-        out.table = write_predictions_table(output_dir / f"predictions.{table}", arrays, table)
+        rows = {**expand_gaps({**arrays, "meta": meta}), "meta": meta} if dense_table else arrays
+        out.table = write_predictions_table(output_dir / f"predictions.{table}", rows, table)
     if meshes and mesh_rows:
         t_m = np.array([r[0] for r in mesh_rows])
         v_m = np.stack([r[1] for r in mesh_rows])
@@ -273,7 +292,7 @@ def track_recording(
         target = output_dir / ("meshes.glb" if meshes == "glb" else "meshes")
         out.meshes = write_meshes(target, t_m, v_m, p_m, meshes)
     if video:
-        frames = _frames_for_video(tracker, arrays, points, kept_vertices, gt)
+        frames = _frames_for_video(tracker, arrays, points, kept_vertices, gt, acc.index())
         if frames:
             from .video import write_video
 
@@ -282,20 +301,24 @@ def track_recording(
     tracker.timings["writing"] += time.perf_counter() - t0
 
     valid = arrays["valid"]
-    out.num_steps = len(valid)
+    out.num_steps = acc.num_steps
+    out.num_gap_steps = int(arrays["gap_steps"].sum())
     out.num_valid = int(valid.sum())
     if out.num_valid:
         pres = arrays["present"][valid]
         out.present_rate = (float(pres[:, 0].mean()), float(pres[:, 1].mean()))
         out.any_present_rate = float(pres.any(1).mean())
     out.wall_s = wall
-    out.windows_per_s = out.num_steps / wall if wall > 0 else 0.0
-    span_s = (int(arrays["t_us"][-1]) - int(arrays["t_us"][0]) + tracker.stride_us) * 1e-6
+    out.windows_per_s = len(valid) / wall if wall > 0 else 0.0  # windows tracked as rows
+    span_s = out.num_steps * tracker.stride_us * 1e-6
     out.realtime_factor = span_s / wall if wall > 0 else 0.0
     out.timings = {k: tracker.timings[k] for k in STAGES}
     out.num_dropped_events = meta["num_dropped_events"]
+    out.completion = output_dir / "completion.json"
     summary = json.dumps(asdict(out), default=str, indent=1)
     atomic_file(output_dir / "summary.json", lambda tmp: tmp.write_text(summary))
+    written = [p.name for p in (out.predictions, out.table, out.meshes, out.video) if p is not None]
+    finish_output_set(output_dir, run_id, [*written, "summary.json"], previous)
     return out
 
 

@@ -2,27 +2,42 @@
 ``predictions.npz``, an optional CSV/Parquet table, meshes (PLY/OBJ per frame or one GLB) — see
 ``docs/tracking.md`` for the layouts. On any error (or Ctrl-C) the temporary file or folder is removed, so a
 target path either holds a complete file or nothing new.
+
+A run's files form one set: :func:`begin_output_set` removes the folder's completion record
+``completion.json`` before the first file is written and :func:`finish_output_set` writes a new one (run id,
+every file with its size and sha256) after the last, so a folder a run was killed in has no record and
+:func:`load_predictions` refuses it instead of returning a mix of two runs (:func:`check_output_set`).
 """
 
 from __future__ import annotations
 
+import datetime
+import hashlib
 import json
 import os
+import secrets
 import shutil
-import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ev2hands._atomic import atomic_dir, atomic_write, remove_stale_temporaries
+
 from .tracker import TrackBatch
 
 __all__ = [
+    "COMPLETION_RECORD",
+    "GAP_KEYS",
     "NPZ_KEYS",
     "PredictionAccumulator",
     "atomic_dir",
     "atomic_file",
+    "begin_output_set",
+    "check_output_set",
+    "expand_gaps",
+    "finish_output_set",
     "load_predictions",
     "table_columns",
     "write_meshes",
@@ -35,51 +50,54 @@ NPZ_KEYS = (
     "t_us", "global_orient", "hand_pose", "betas", "transl", "joints", "joints_2d",
     "present", "valid", "num_events", "presence_prob",
 )  # fmt: skip
+#: Run-length no-data spans of ``predictions.npz`` (``G`` spans, steps not stored as rows): first step time
+#: ``gap_t_us`` (µs), ``gap_steps`` steps every ``meta["stride_us"]``, ``gap_num_events`` events per window.
+GAP_KEYS = ("gap_t_us", "gap_steps", "gap_num_events")
 HANDS = ("left", "right")
+#: The completion record of an output folder (written last by a run, see the module docstring).
+COMPLETION_RECORD = "completion.json"
+#: Names a tracking run may write in its output folder (besides the video, named by the caller).
+OUTPUT_NAMES = ("predictions.npz", "predictions.csv", "predictions.parquet", "meshes", "meshes.glb",
+                "summary.json")  # fmt: skip
 
 
 def atomic_file(path: str | os.PathLike[str], write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp)`` on a unique temporary file next to ``path``, then rename it to ``path``."""
-    from ev2hands.events.readers._common import atomic_write
-
+    """Call ``write(tmp)`` on a unique temporary file next to ``path``, then rename it to ``path``
+    (``ev2hands._atomic.atomic_write``: umask permissions)."""
     atomic_write(path, write)
     return Path(path)
-
-
-def atomic_dir(path: str | os.PathLike[str], fill: Callable[[Path], None]) -> Path:
-    """Fill a unique temporary folder next to ``path``, then replace ``path`` by it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
-    try:
-        fill(tmp)
-        if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
-            os.replace(path, old / "x")
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return path
 
 
 class PredictionAccumulator:
     """Collects :class:`TrackBatch` es; :meth:`arrays` concatenates them into the ``predictions.npz`` arrays.
 
-    Memory: about 1.4 KB per 1 ms step (≈ 5 GB per hour of recording at 1 kHz).
+    Memory: about 1.4 KB per stored step (≈ 5 GB per hour of recording with data at 1 kHz); a no-data span
+    (``batch.gap``) is one record of :data:`GAP_KEYS`, whatever its length. ``index`` holds each row's
+    window index (not written to the npz).
     """
 
     def __init__(self) -> None:
-        self.parts: dict[str, list[np.ndarray]] = {k: [] for k in NPZ_KEYS}
-        self.num_steps = 0
+        self.parts: dict[str, list[np.ndarray]] = {k: [] for k in (*NPZ_KEYS, "index")}
+        self.gaps: list[tuple[int, int, int]] = []
+        self.num_steps = 0  # steps covered, rows and spans
 
     def add(self, batch: TrackBatch) -> None:
-        for key in NPZ_KEYS:
-            self.parts[key].append(getattr(batch, "t_us" if key == "t_us" else key))
+        for key in (*NPZ_KEYS, "index"):
+            self.parts[key].append(getattr(batch, key))
         self.num_steps += len(batch)
+        if batch.gap is not None:
+            self.gaps.append((batch.gap.t_first_us, batch.gap.num_steps, batch.gap.num_events))
+            self.num_steps += batch.gap.num_steps
+
+    @property
+    def num_rows(self) -> int:
+        """Steps stored as rows."""
+        return sum(len(p) for p in self.parts["t_us"])
+
+    def index(self) -> np.ndarray:
+        """Window index ``(T,)`` int64 of each row."""
+        parts = self.parts["index"]
+        return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
 
     def arrays(self, num_pca: int = 6) -> dict[str, np.ndarray]:
         """``t_us (T,)`` int64, ``global_orient (T,2,3)``, ``hand_pose (T,2,P)``, ``betas (T,2,10)``,
@@ -98,21 +116,26 @@ class PredictionAccumulator:
             out[key] = (
                 np.concatenate(self.parts[key]).astype(dtype) if self.parts[key] else np.zeros(shape, dtype)
             )
+        gaps = np.asarray(self.gaps, np.int64).reshape(-1, 3)
+        for j, key in enumerate(GAP_KEYS):
+            out[key] = gaps[:, j].copy()
         return out
 
 
 def write_predictions_npz(
     path: str | os.PathLike[str], arrays: dict[str, np.ndarray], meta: dict[str, Any]
 ) -> Path:
-    """Write ``predictions.npz`` (arrays of :data:`NPZ_KEYS` + ``meta`` JSON string) atomically."""
+    """Write ``predictions.npz`` (arrays of :data:`NPZ_KEYS`, the :data:`GAP_KEYS` spans when given, and
+    ``meta`` as a JSON string) atomically."""
     missing = [k for k in NPZ_KEYS if k not in arrays]
     if missing:
         raise ValueError(f"{path}: prediction arrays missing {missing}")
+    keys = [*NPZ_KEYS, *(k for k in GAP_KEYS if k in arrays)]
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
             np.savez(
-                fh, meta=np.array(json.dumps(meta, default=_json_default)), **{k: arrays[k] for k in NPZ_KEYS}
+                fh, meta=np.array(json.dumps(meta, default=_json_default)), **{k: arrays[k] for k in keys}
             )
 
     return atomic_file(path, write)
@@ -128,9 +151,15 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-def load_predictions(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read a ``predictions.npz`` back (no pickle); ``meta`` is decoded from JSON. Raises ``ValueError``
-    naming the file and the key when an array is missing or has the wrong shape."""
+def load_predictions(path: str | os.PathLike[str], *, check_set: bool = True) -> dict[str, Any]:
+    """Read a ``predictions.npz`` back (no pickle); ``meta`` is decoded from JSON; the no-data spans
+    :data:`GAP_KEYS` are empty arrays for files without them. Raises ``ValueError`` naming the file and the
+    key when an array is missing or has the wrong shape.
+
+    ``check_set``: when the folder holds a completion record, or the file was written by a tracking run
+    (``meta["run_id"]``), :func:`check_output_set` must pass: a file of a run that did not finish, or one
+    beside files of another run, is refused with a message saying so.
+    """
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -145,8 +174,155 @@ def load_predictions(path: str | os.PathLike[str]) -> dict[str, Any]:
         if len(data[key]) != T:
             raise ValueError(f"{path}: {key!r} has {len(data[key])} rows, 't_us' has {T}")
     out: dict[str, Any] = {k: data[k] for k in NPZ_KEYS}
-    out["meta"] = json.loads(str(data["meta"])) if "meta" in data else {}
+    G = len(data["gap_t_us"]) if "gap_t_us" in data else 0
+    for key in GAP_KEYS:
+        arr = np.asarray(data.get(key, np.zeros(0, np.int64)))
+        if arr.shape != (G,) or arr.dtype.kind not in "iu":
+            raise ValueError(f"{path}: {key!r} must be ({G},) integers, got {arr.shape} {arr.dtype}")
+        out[key] = arr.astype(np.int64)
+    try:
+        out["meta"] = json.loads(str(data["meta"])) if "meta" in data else {}
+    except ValueError as err:
+        raise ValueError(f"{path}: 'meta' is not valid JSON ({err})") from err
+    run_id = out["meta"].get("run_id") if isinstance(out["meta"], dict) else None
+    if check_set and (run_id is not None or (path.parent / COMPLETION_RECORD).exists()):
+        check_output_set(path.parent, expect={path.name: run_id})
     return out
+
+
+def expand_gaps(arrays: dict[str, Any], stride_us: int | None = None) -> dict[str, np.ndarray]:
+    """The stored rows with every no-data span expanded into its rows (``valid = present = False``, NaN
+    poses, probability 0), in time order: one row per step. Memory grows with the time span — ask for it
+    only for recordings without absurd gaps. ``stride_us`` defaults to ``arrays["meta"]["stride_us"]``."""
+    G = len(arrays.get("gap_t_us", ()))
+    rows = {k: np.asarray(arrays[k]) for k in NPZ_KEYS}
+    if not G:
+        return rows
+    stride = int(stride_us if stride_us is not None else arrays["meta"]["stride_us"])
+    t_gap = np.concatenate(
+        [t0 + stride * np.arange(n, dtype=np.int64) for t0, n in zip(arrays["gap_t_us"], arrays["gap_steps"])]
+    )
+    n_gap = np.repeat(np.asarray(arrays["gap_num_events"], np.int64), np.asarray(arrays["gap_steps"]))
+    fill = {"t_us": t_gap, "num_events": n_gap}
+    out = {}
+    order = np.argsort(np.concatenate([rows["t_us"], t_gap]), kind="stable")
+    for key in NPZ_KEYS:
+        arr = rows[key]
+        if key in fill:
+            extra = fill[key]
+        elif arr.dtype == np.bool_:
+            extra = np.zeros((len(t_gap), *arr.shape[1:]), bool)
+        elif key == "presence_prob":
+            extra = np.zeros((len(t_gap), *arr.shape[1:]), arr.dtype)
+        else:
+            extra = np.full((len(t_gap), *arr.shape[1:]), np.nan, arr.dtype)
+        out[key] = np.concatenate([arr, extra.astype(arr.dtype)])[order]
+    return out
+
+
+def _sha256(path: Path, block: int = 1 << 22) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(block), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def _file_entries(folder: Path, name: str) -> dict[str, dict[str, Any]]:
+    """``{relative path: {size, sha256}}`` of output ``name`` (a file, or every file of a folder)."""
+    target = folder / name
+    files = sorted(p for p in target.rglob("*") if p.is_file()) if target.is_dir() else [target]
+    return {p.relative_to(folder).as_posix(): {"size": p.stat().st_size, "sha256": _sha256(p)} for p in files}
+
+
+def begin_output_set(output_dir: str | os.PathLike[str]) -> tuple[str, list[str]]:
+    """Start a run's output set in ``output_dir``: remove temporaries of killed runs, then the completion
+    record (from now on the folder reads as incomplete). Returns ``(run_id, names the previous complete
+    set listed)``."""
+    output_dir = Path(output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(output_dir)
+    record = output_dir / COMPLETION_RECORD
+    previous: list[str] = []
+    if record.exists():
+        try:
+            previous = list(json.loads(record.read_text()).get("outputs", []))
+        except (OSError, ValueError, AttributeError):
+            previous = []
+        record.unlink()
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%S")
+    return f"{stamp}-{os.getpid()}-{secrets.token_hex(4)}", [str(n) for n in previous]
+
+
+def finish_output_set(
+    output_dir: str | os.PathLike[str], run_id: str, outputs: Iterable[str], previous: Iterable[str] = ()
+) -> Path:
+    """Close a run's output set: remove what the previous set listed and this one did not rewrite, then
+    write ``completion.json`` (``run_id``, ``outputs`` names, ``files``: size and sha256 of every file)
+    last."""
+    output_dir = Path(output_dir)
+    names = list(dict.fromkeys(outputs))
+    for old in previous:
+        stale = output_dir / old
+        if old not in names and Path(old).name == old and old != COMPLETION_RECORD:
+            if stale.is_dir() and not stale.is_symlink():
+                shutil.rmtree(stale, ignore_errors=True)
+            elif stale.exists() or stale.is_symlink():
+                stale.unlink()
+    files: dict[str, dict[str, Any]] = {}
+    for name in names:
+        files.update(_file_entries(output_dir, name))
+    record = {"run_id": run_id, "outputs": names, "files": files}
+    text = json.dumps(record, indent=1) + "\n"
+    return atomic_file(output_dir / COMPLETION_RECORD, lambda tmp: tmp.write_text(text))
+
+
+def check_output_set(
+    output_dir: str | os.PathLike[str], expect: dict[str, str | None] | None = None
+) -> dict[str, Any]:
+    """Check that ``output_dir`` holds one complete output set and return its completion record.
+
+    Raises ``ValueError`` naming the folder when the record is missing (the run that wrote the files, or a
+    later one over them, did not finish), unreadable, or when a listed file is missing or differs in size
+    or sha256 (files of two runs); ``expect`` maps file names to the run id each must come from.
+    """
+    output_dir = Path(output_dir)
+    record_path = output_dir / COMPLETION_RECORD
+    if not record_path.exists():
+        raise ValueError(
+            f"{output_dir}: incomplete output set: no {COMPLETION_RECORD}, so the tracking run that wrote "
+            "these files — or a later run over the same folder — did not finish; its files may be a mix "
+            "of two runs. Run predict again into this folder (or a new one)."
+        )
+    try:
+        record = json.loads(record_path.read_text())
+        run_id, files = record["run_id"], record["files"]
+        if not isinstance(files, dict):
+            raise TypeError("'files' is not a mapping")
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"{record_path}: not a readable completion record ({err})") from err
+    for name, want in (expect or {}).items():
+        if name not in files:
+            raise ValueError(f"{output_dir}: {name} is not part of the output set of run {run_id}")
+        if want is not None and want != run_id:
+            raise ValueError(
+                f"{output_dir}: mix of two runs: {name} comes from run {want}, {COMPLETION_RECORD} from "
+                f"run {run_id}. Run predict again into this folder (or a new one)."
+            )
+    for rel, entry in files.items():
+        path = output_dir / rel
+        if not path.is_file():
+            raise ValueError(f"{output_dir}: incomplete output set of run {run_id}: {rel} is missing")
+        try:
+            size, sha = int(entry["size"]), str(entry["sha256"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(f"{record_path}: entry {rel!r} needs size and sha256 ({err})") from err
+        if path.stat().st_size != size or _sha256(path) != sha:
+            raise ValueError(
+                f"{output_dir}: mix of two runs: {rel} is not the file run {run_id} wrote (size or sha256 "
+                f"differs from {COMPLETION_RECORD}). Run predict again into this folder (or a new one)."
+            )
+    return record
 
 
 def table_columns(arrays: dict[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
@@ -191,7 +367,8 @@ def parquet_available() -> bool:
 def write_predictions_table(
     path: str | os.PathLike[str], arrays: dict[str, np.ndarray], format: str = "csv"
 ) -> Path:
-    """One row per step (:func:`table_columns`) as CSV (NaN for no data) or Parquet (needs ``pyarrow``)."""
+    """One row per stored step (:func:`table_columns`) as CSV (NaN for no data) or Parquet (needs
+    ``pyarrow``); no-data spans have no rows unless ``arrays`` were expanded (:func:`expand_gaps`)."""
     if format not in ("csv", "parquet"):
         raise ValueError(f"table format must be 'csv' or 'parquet', got {format!r}")
     if format == "parquet" and not parquet_available():

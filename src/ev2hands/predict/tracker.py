@@ -12,6 +12,13 @@ gives "no data"); invalid rows skip the network, have
 ``present = False`` and NaN poses. Per-hand presence uses hysteresis on ``sigmoid(presence_logit)``: a hand
 turns on at ``p >= presence_on``, off at ``p <= presence_off`` (and at every invalid row), else keeps its
 state. Rows of a valid window whose hand is absent hold the network's raw output (mask with ``present``).
+
+Long silences: a run of at least ``gap_min_steps`` no-data steps (whole batches whose windows hold no event
+newer than ``max_event_age_us``, see :mod:`ev2hands.predict.windowing`) is not expanded into rows but leaves
+as one empty :class:`TrackBatch` whose ``gap`` is a :class:`~ev2hands.predict.windowing.NoDataSpan`; the
+state afterwards is what the rows would have left (presence off, smoother reset). Memory and time thus
+follow the events and the steps with data, not the time span (one outlier timestamp at 1e11 µs was 10^8
+rows).
 """
 
 from __future__ import annotations
@@ -31,7 +38,7 @@ from ev2hands.events.stream import EventStream
 
 from .camera import CameraMapping, CameraSpec
 from .filters import PoseSmoother, SmoothingConfig
-from .windowing import StreamWindower, WindowBatch
+from .windowing import NoDataSpan, StreamWindower, WindowBatch
 
 __all__ = ["STAGES", "TrackBatch", "TrackResult", "Tracker", "training_camera_spec"]
 
@@ -68,7 +75,8 @@ class TrackBatch:
     m, ``joints`` (B,2,21,3) m (recording camera frame), ``joints_2d`` (B,2,21,2) recording pixels,
     ``present`` (B,2) bool, ``presence_prob`` (B,2); optional ``vertices`` (B,2,V,3) m and ``points``:
     ``{index: (N,4) int32 rows (x, y, polarity ±1, predicted class or -1)}`` in training-camera pixels for
-    the steps asked for (video).
+    the steps asked for (video). A batch with ``gap`` set (a :class:`NoDataSpan`) has no rows: it stands for
+    ``gap.num_steps`` no-data steps (``valid = present = False``, NaN poses, ``gap.num_events`` events each).
     """
 
     t_us: np.ndarray
@@ -85,6 +93,7 @@ class TrackBatch:
     presence_prob: np.ndarray
     vertices: np.ndarray | None = None
     points: dict[int, np.ndarray] = field(default_factory=dict)
+    gap: NoDataSpan | None = None
 
     def __len__(self) -> int:
         return len(self.t_us)
@@ -165,6 +174,8 @@ class Tracker:
         compute_vertices: also return meshes (hand model on the smoothed parameters): ``True`` for every
             step, an int ``n`` for every n-th step (window index), the other rows NaN.
         keep_points_every: keep every n-th step's segmented points (0 = none), for the video.
+        gap_min_steps: runs of at least this many no-data steps become one ``gap`` record instead of rows
+            (module docstring); None keeps one row per step whatever the time span.
         device: torch device; seed: resampling seed (window ``k`` is resampled with the seed of batch
             ``k // batch_size``, so results do not depend on how the source is chunked).
     """
@@ -187,6 +198,7 @@ class Tracker:
         smoothing: SmoothingConfig | Mapping[str, Any] | None = None,
         compute_vertices: bool | int = False,
         keep_points_every: int = 0,
+        gap_min_steps: int | None = 1000,
         device: str = "cpu",
         seed: int = 0,
     ) -> None:
@@ -224,6 +236,7 @@ class Tracker:
             self.smoothing = SmoothingConfig(**dict(smoothing or {}))
         self.compute_vertices = int(compute_vertices)
         self.keep_points_every = int(keep_points_every)
+        self.gap_min_steps = None if gap_min_steps is None else int(gap_min_steps)
         self.seed = int(seed)
         self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
         self.mapping: CameraMapping | None = None
@@ -276,6 +289,7 @@ class Tracker:
         windower = StreamWindower(
             self.window_us, self.stride_us, self.min_events, self.batch_size, t_origin_us,
             history_us=self.lnes_window_us if self.representation["name"] == "lnes" else 0,
+            gap_age_us=self.max_event_age_us, gap_min_steps=self.gap_min_steps,
         )  # fmt: skip
         self.mapping = None
         it = iter(_as_chunks(source, int(chunk_events), read_options))
@@ -344,9 +358,33 @@ class Tracker:
                 )  # fmt: skip
         return np.stack(out).astype(np.float32)
 
-    def process(self, wb: WindowBatch) -> TrackBatch:
-        """Run one :class:`WindowBatch` through representation, network, presence and smoothing."""
+    def _no_data(self, span: NoDataSpan) -> TrackBatch:
+        """The empty batch of a :class:`NoDataSpan`; leaves the state as ``span.num_steps`` invalid rows."""
+        P = self._num_pca
+        self._presence_state = np.zeros(2, bool)
+        if self.smoothing.method != "none":  # what the span's last invalid row does to the smoother
+            nan = {k: np.full((1, 2, *tail), np.nan, np.float32) for k, tail in
+                   (("global_orient", (3,)), ("hand_pose", (P,)), ("betas", (10,)), ("transl", (3,)),
+                    ("joints", (21, 3)))}  # fmt: skip
+            self._smoother.smooth_batch(nan, np.array([span.t_last_us * 1e-6]), np.zeros((1, 2), bool))
+
+        def empty(*tail: int, dtype: type = np.float32) -> np.ndarray:
+            return np.zeros((0, *tail), dtype)
+
+        return TrackBatch(
+            t_us=empty(dtype=np.int64), index=empty(dtype=np.int64), valid=empty(dtype=np.bool_),
+            num_events=empty(dtype=np.int64), global_orient=empty(2, 3), hand_pose=empty(2, P),
+            betas=empty(2, 10), transl=empty(2, 3), joints=empty(2, 21, 3), joints_2d=empty(2, 21, 2),
+            present=empty(2, dtype=np.bool_), presence_prob=empty(2), gap=span,
+        )  # fmt: skip
+
+    def process(self, wb: WindowBatch | NoDataSpan) -> TrackBatch:
+        """Run one :class:`WindowBatch` through representation, network, presence and smoothing (a
+        :class:`NoDataSpan` gives an empty batch with ``gap`` set)."""
         import torch
+
+        if isinstance(wb, NoDataSpan):
+            return self._no_data(wb)
 
         B = len(wb)
         num = (wb.ends - wb.starts).astype(np.int64)

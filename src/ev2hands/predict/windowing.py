@@ -8,6 +8,13 @@ declared the time ``now_us`` reached, or the stream ended), so every window uses
 time it predicts. Windows leave in fixed batches of ``batch_size`` (window ``k`` is always in batch
 ``k // batch_size``), whatever the chunking; :meth:`StreamWindower.flush` emits a partial batch for
 low-latency live use.
+
+Long silences: with ``gap_age_us`` set, a window whose newest event is more than ``max(gap_age_us,
+window_us)`` older than its end is a **no-data window** (no event inside it; the tracker's
+``max_event_age_us`` rule makes it invalid whatever the backward extension adds). Whole batches of such
+windows, at least ``gap_min_steps`` windows in a row, leave as one :class:`NoDataSpan` instead of batches,
+so time and memory follow the events and the windows with data, not the time span (a single timestamp far
+in the future no longer means 10^8 windows).
 """
 
 from __future__ import annotations
@@ -16,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ev2hands.events.windows import time_window_ends, window_bounds
+from ev2hands.events.windows import window_bounds
 
-__all__ = ["StreamWindower", "WindowBatch"]
+__all__ = ["NoDataSpan", "StreamWindower", "WindowBatch"]
 
 
 @dataclass(frozen=True)
@@ -42,8 +49,30 @@ class WindowBatch:
         return len(self.t_end_us)
 
 
+@dataclass(frozen=True)
+class NoDataSpan:
+    """Windows ``first_index .. first_index + num_steps - 1`` (ends ``t_first_us + i·stride_us`` µs), all
+    no-data windows of one silence; each holds ``num_events`` events (the same for all: the backward
+    extension to ``min_events`` reaches the same old events)."""
+
+    first_index: int
+    num_steps: int
+    t_first_us: int
+    stride_us: int
+    num_events: int
+
+    def __len__(self) -> int:
+        return 0  # no per-window rows
+
+    @property
+    def t_last_us(self) -> int:
+        """End of the span's last window (µs)."""
+        return self.t_first_us + (self.num_steps - 1) * self.stride_us
+
+
 class StreamWindower:
-    """Incremental windowing: ``push(x, y, t, p)``, ``flush``, ``finish`` return :class:`WindowBatch` lists.
+    """Incremental windowing: ``push(x, y, t, p)``, ``flush``, ``finish`` return lists of
+    :class:`WindowBatch` (and :class:`NoDataSpan` with ``gap_age_us`` set, see the module docstring).
 
     ``history_us`` keeps that much extra time before each window's end available in the batch arrays (LNES
     needs the last 100 ms). Memory: the events of one batch of windows plus one chunk.
@@ -57,6 +86,8 @@ class StreamWindower:
         batch_size: int = 64,
         t_origin_us: int | None = None,
         history_us: int = 0,
+        gap_age_us: int | None = None,
+        gap_min_steps: int | None = 1000,
     ) -> None:
         for name, value in (("window_us", window_us), ("stride_us", stride_us), ("batch_size", batch_size)):
             if int(value) != value or int(value) <= 0:
@@ -66,6 +97,11 @@ class StreamWindower:
         self.window_us, self.stride_us, self.batch_size = int(window_us), int(stride_us), int(batch_size)
         self.min_events = None if min_events is None else int(min_events)
         self.history_us = max(int(history_us), 0)
+        if gap_min_steps is not None and (int(gap_min_steps) != gap_min_steps or gap_min_steps <= 0):
+            raise ValueError(f"gap_min_steps must be a positive integer or None, got {gap_min_steps!r}")
+        self.gap_age_us = None if gap_age_us is None or gap_min_steps is None else int(gap_age_us)
+        self.gap_min_steps = None if gap_min_steps is None else int(gap_min_steps)
+        self._t_dropped: int | None = None  # newest event dropped by _trim (the last one before the buffer)
         self.t_origin = None if t_origin_us is None else int(t_origin_us)
         self.next_k = 0
         self._x = np.zeros(0, np.uint16)
@@ -83,7 +119,7 @@ class StreamWindower:
         """Windows ``k`` with ``t_end_k <= limit_us``."""
         if self.t_origin is None or limit_us is None:
             return 0
-        return len(time_window_ends(self.t_origin, limit_us, self.window_us, self.stride_us))
+        return max((int(limit_us) - self.t_origin - self.window_us) // self.stride_us + 1, 0)
 
     def push(
         self, x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, now_us: int | None = None
@@ -125,10 +161,16 @@ class StreamWindower:
         limit = None if self._t_last is None else self._t_last + 1
         return self._emit(self._num_complete(limit), full_only=False)
 
-    def _emit(self, num_complete: int, full_only: bool) -> list[WindowBatch]:
-        out = []
+    def _emit(self, num_complete: int, full_only: bool) -> list[WindowBatch | NoDataSpan]:
+        out: list[WindowBatch | NoDataSpan] = []
         while num_complete > self.next_k:
             k0 = self.next_k
+            span = self._no_data_span(k0, num_complete)
+            if span is not None:
+                out.append(span)
+                self.next_k = k0 + span.num_steps
+                self._trim()
+                continue
             # batches never straddle a multiple of batch_size, so window k is always in batch k // B
             k1 = min(num_complete, (k0 // self.batch_size + 1) * self.batch_size)
             if full_only and k1 % self.batch_size != 0:
@@ -137,6 +179,26 @@ class StreamWindower:
             self.next_k = k1
             self._trim()
         return out
+
+    def _no_data_span(self, k0: int, num_complete: int) -> NoDataSpan | None:
+        """The run of whole no-data batches starting at window ``k0`` (a batch start), if long enough."""
+        if self.gap_age_us is None or self.gap_min_steps is None or k0 % self.batch_size:
+            return None
+        t_end0 = self._t_end(k0)
+        j = int(np.searchsorted(self._t, t_end0, side="left"))  # events before window k0's end: [:j]
+        t_prev = int(self._t[j - 1]) if j else self._t_dropped
+        if t_prev is not None and t_end0 - t_prev <= max(self.gap_age_us, self.window_us):
+            return None
+        k_stop = num_complete  # windows k0 .. k_stop-1 are complete
+        if j < len(self._t):  # windows ending at or before the next event hold the same (old) events
+            k_stop = min(k_stop, k0 + (int(self._t[j]) - t_end0) // self.stride_us + 1)
+        num = (k_stop - k0) // self.batch_size * self.batch_size
+        if num < self.gap_min_steps:
+            return None
+        # no event lies in the windows themselves; the backward extension reaches min_events old ones
+        # (_trim keeps at least min_events events before window k0's end whenever it dropped any)
+        held = 0 if self.min_events is None else min(self.min_events, j)
+        return NoDataSpan(k0, num, t_end0, self.stride_us, held)
 
     def _batch(self, k0: int, k1: int) -> WindowBatch:
         t_first_end, t_last_end = self._t_end(k0), self._t_end(k1 - 1)
@@ -166,4 +228,5 @@ class StreamWindower:
             end_next = int(np.searchsorted(self._t, t_next, side="left"))
             keep = min(keep, max(end_next - self.min_events, 0))
         if keep > 0:
+            self._t_dropped = int(self._t[keep - 1])
             self._x, self._y, self._t, self._p = (a[keep:] for a in (self._x, self._y, self._t, self._p))

@@ -278,13 +278,13 @@ def _json_float(value: float) -> float | None:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    from ev2hands.events.readers._common import atomic_write
+    from ev2hands._atomic import atomic_write
 
     atomic_write(path, lambda tmp: tmp.write_text(json.dumps(data, indent=2) + "\n"))
 
 
 def _write_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
-    from ev2hands.events.readers._common import atomic_write
+    from ev2hands._atomic import atomic_write
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as handle:  # a file object: numpy must not append ".npz" to the name

@@ -15,11 +15,8 @@ Every reader produces raw columns (any integer/float dtype, any polarity coding)
 from __future__ import annotations
 
 import itertools
-import os
-import tempfile
 import warnings
-from collections.abc import Callable, Iterator
-from pathlib import Path
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -29,7 +26,6 @@ __all__ = [
     "MAX_SENSOR_SIDE",
     "TIME_LIMIT_US",
     "EventReaderWarning",
-    "atomic_write",
     "check_coordinates",
     "check_sensor_size",
     "convert_polarity",
@@ -337,18 +333,3 @@ def rechunk(
         pending_len = len(rest)
     if pending_len:
         yield EventStream.concatenate(pending) if len(pending) > 1 else pending[0]
-
-
-def atomic_write(path: str | os.PathLike[str], write: Callable[[Path], None]) -> None:
-    """Call ``write(tmp_path)`` on a temporary file next to ``path`` and rename it into place."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise

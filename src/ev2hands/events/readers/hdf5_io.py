@@ -25,8 +25,10 @@ from typing import Any
 
 import numpy as np
 
+from ev2hands._atomic import atomic_write
+
 from ..stream import EventStream
-from ._common import atomic_write, infer_size
+from ._common import infer_size
 from .numpy_io import FIELD_ALIASES, columns_from_plain, columns_to_stream
 
 __all__ = ["iter_hdf5_blocks", "read_hdf5", "write_hdf5"]

@@ -25,8 +25,10 @@ from typing import Any
 
 import numpy as np
 
+from ev2hands._atomic import atomic_write
+
 from ..stream import EventStream
-from ._common import atomic_write, convert_polarity, convert_time, finalize_events, infer_size
+from ._common import convert_polarity, convert_time, finalize_events, infer_size
 
 __all__ = ["iter_numpy_blocks", "read_numpy", "write_npy", "write_npz"]
 

@@ -20,8 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ev2hands._atomic import atomic_write
+
 from ..stream import EventStream
-from ._common import atomic_write, convert_polarity, convert_time, finalize_events, infer_size
+from ._common import convert_polarity, convert_time, finalize_events, infer_size
 from .numpy_io import COLUMN_LETTERS
 
 __all__ = ["read_text", "write_text"]
