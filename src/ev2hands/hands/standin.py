@@ -18,11 +18,12 @@ from __future__ import annotations
 import functools
 import os
 import pickle
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ev2hands._atomic import atomic_write_bytes
 
 __all__ = [
     "MANO_PARENTS",
@@ -720,20 +721,6 @@ class _MANOStylePickler(pickle._Pickler):  # type: ignore[name-defined,misc]
             return
         self.write(pickle.GLOBAL + f"{spec[0]}\n{spec[1]}\n".encode("ascii"))
         self.memoize(obj)
-
-
-def atomic_write_bytes(path: Path, payload: bytes) -> None:
-    """Write ``payload`` to ``path`` through a temporary file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(payload)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def write_standin_pickle(
