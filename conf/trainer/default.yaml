@@ -36,6 +36,7 @@ use_distributed_sampler: true
 profiler: null
 detect_anomaly: false
 barebones: false
-plugins: null
+plugins:                   # checkpoints written atomically inside the run folder (not via /tmp)
+  - _target_: ev2hands.training.run_io.AtomicCheckpointIO
 sync_batchnorm: false
 reload_dataloaders_every_n_epochs: 0
