@@ -152,7 +152,9 @@ def stale_files(final: Path) -> list[Path]:
     import glob
 
     folder, name = final.parent, glob.escape(final.name)
-    found = list(folder.glob(f".{name}.*tmp")) + list(folder.glob(f".{name}.json.*.part"))
+    record = glob.escape(shard_record_path(final).name)  # ".<name>.json": its temporaries start with ".."
+    found = list(folder.glob(f".{name}.*tmp")) + list(folder.glob(f".{record}.*.part"))
+    found += folder.glob(f".{name}.json.*.part")  # the name older versions documented
     return sorted(set(found))
 
 
