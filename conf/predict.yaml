@@ -21,6 +21,8 @@ window:
   max_span_us: 100000      # an extended window reaching back further than this -> "no data"
   max_event_age_us: 10000  # no event in the last 10 ms before the window's end -> "no data" (a gap)
   batch_size: 64           # windows per network call
+  gap_min_steps: 1000      # >= this many no-data steps in a row (whole batches) -> one no-data span in
+                           # predictions.npz (gap_*), not rows; null: one row per step whatever the span
 
 presence:                  # hysteresis on sigmoid(presence_logit), per hand
   on_threshold: 0.6     # a hand turns on at p >= this
@@ -39,6 +41,7 @@ smoothing:
 
 outputs:
   table: null              # csv | parquet (parquet needs pyarrow)
+  dense_table: false       # true: the table has one row per step, no-data spans expanded (memory ~ time span)
   meshes: null             # ply | obj (one file per kept frame, meshes/) | glb (one file, meshes.glb)
   mesh_every: 10           # keep every n-th step's meshes
   video: video.gif         # file name in output_dir (.gif | .mp4 needs imageio-ffmpeg), null = none

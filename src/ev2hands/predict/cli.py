@@ -38,6 +38,7 @@ def run(cfg: DictConfig) -> Any:
         progress=c["progress"],
         chunk_events=c["read"]["chunk_events"],
         read_options=c["read"]["options"],
+        dense_table=bool(out.get("dense_table", False)),
         tracker_options={
             "window_us": win["window_us"],
             "stride_us": win["stride_us"],
@@ -46,6 +47,7 @@ def run(cfg: DictConfig) -> Any:
             "max_span_us": win["max_span_us"],
             "max_event_age_us": win["max_event_age_us"],
             "batch_size": win["batch_size"],
+            "gap_min_steps": win.get("gap_min_steps", 1000),
             "presence_on": c["presence"]["on_threshold"],
             "presence_off": c["presence"]["off_threshold"],
             "smoothing": c["smoothing"],
