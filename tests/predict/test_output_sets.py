@@ -133,3 +133,13 @@ def test_a_lone_predictions_file_without_a_run_id_still_loads(tmp_path) -> None:
     pred = load_predictions(tmp_path / "p.npz")
     assert len(pred["t_us"]) == 0 and pred["gap_t_us"].shape == (0,) and pred["meta"] == {"stride_us": 1000}
     assert np.array_equal(pred["gap_steps"], np.zeros(0, np.int64))
+
+
+def test_a_run_refused_for_a_bad_option_leaves_the_earlier_set_complete(recordings, tmp_path) -> None:
+    first = track_recording(
+        recordings[0], output_dir=tmp_path, tracker=_tracker(), video=None, progress=False
+    )
+    for bad in ({"meshes": "stl"}, {"table": "xlsx"}, {"video": "video.avi"}):
+        with pytest.raises(ValueError, match=r"stl|xlsx|video\.avi"):
+            track_recording(recordings[1], output_dir=tmp_path, tracker=_tracker(), progress=False, **bad)
+    assert load_predictions(first.predictions)["meta"]["run_id"] == first.run_id

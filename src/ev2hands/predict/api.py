@@ -21,6 +21,7 @@ from .outputs import (
     expand_gaps,
     finish_output_set,
     hand_faces,
+    parquet_available,
     write_meshes,
     write_predictions_npz,
     write_predictions_table,
@@ -130,6 +131,20 @@ def _frames_for_video(
     return frames
 
 
+def _check_output_options(table: str | None, meshes: str | None, video: str | None) -> None:
+    """Refuse bad output options before tracking (so a bad option never leaves a folder half-replaced)."""
+    if table is not None and table not in ("csv", "parquet"):
+        raise ValueError(f"table format must be 'csv' or 'parquet', got {table!r}")
+    if table == "parquet" and not parquet_available():
+        raise ValueError(
+            "table format 'parquet' needs pyarrow, which is not installed; use csv or pip install pyarrow"
+        )
+    if meshes is not None and meshes not in ("ply", "obj", "glb"):
+        raise ValueError(f"mesh format must be ply, obj or glb, got {meshes!r}")
+    if video and Path(video).suffix.lower() not in (".gif", ".mp4"):
+        raise ValueError(f"{video}: video must end in .gif or .mp4")
+
+
 def track_recording(
     input: str | os.PathLike[str],
     ckpt_path: str | os.PathLike[str] | None = None,
@@ -177,6 +192,7 @@ def track_recording(
 
     input = Path(input)
     output_dir = Path(output_dir)
+    _check_output_options(table, meshes, video)
     read_options = dict(read_options or {})
     opts = dict(tracker_options or {})
     stride_us = int(opts.get("stride_us", tracker.stride_us if tracker else 1000))

@@ -5,20 +5,20 @@ Stages per batch of windows (timed in :attr:`Tracker.timings`, seconds): ``readi
 ``event_cloud`` (the representation), ``network``, ``filter`` (presence hysteresis and smoothing),
 ``hand_model`` (meshes from the smoothed parameters, only when asked for) and ``writing`` (the exporters).
 
-Rows: one per window step (every ``stride_us``), none dropped. A window is **valid** when it holds at least
-``min_valid_events`` events, its newest event is at most ``max_event_age_us`` old and it reaches back at
-most ``max_span_us`` (so a gap in the stream, where the Ev2Hands-R rule would reach far into the past,
-gives "no data"); invalid rows skip the network, have
-``present = False`` and NaN poses. Per-hand presence uses hysteresis on ``sigmoid(presence_logit)``: a hand
-turns on at ``p >= presence_on``, off at ``p <= presence_off`` (and at every invalid row), else keeps its
-state. Rows of a valid window whose hand is absent hold the network's raw output (mask with ``present``).
+Rows: one per window step (every ``stride_us``; long silences: one span, below). A window is **valid**
+when it holds at least ``min_valid_events`` events, its newest event is at most ``max_event_age_us`` old and
+it reaches back at most ``max_span_us`` (so a gap in the stream, where the Ev2Hands-R rule would reach far
+into the past, gives "no data"); invalid rows skip the network, have ``present = False`` and NaN poses.
+Per-hand presence uses hysteresis on ``sigmoid(presence_logit)``: a hand turns on at ``p >= presence_on``,
+off at ``p <= presence_off`` (and at every invalid row), else keeps its state. Rows of a valid window whose
+hand is absent hold the network's raw output (mask with ``present``).
 
 Long silences: a run of at least ``gap_min_steps`` no-data steps (whole batches whose windows hold no event
-newer than ``max_event_age_us``, see :mod:`ev2hands.predict.windowing`) is not expanded into rows but leaves
-as one empty :class:`TrackBatch` whose ``gap`` is a :class:`~ev2hands.predict.windowing.NoDataSpan`; the
-state afterwards is what the rows would have left (presence off, smoother reset). Memory and time thus
-follow the events and the steps with data, not the time span (one outlier timestamp at 1e11 µs was 10^8
-rows).
+newer than ``max(max_event_age_us, window_us)``, see :mod:`ev2hands.predict.windowing`) is not expanded
+into rows but leaves as one empty :class:`TrackBatch` whose ``gap`` is a
+:class:`~ev2hands.predict.windowing.NoDataSpan`; the state afterwards is what the rows would have left
+(presence off, smoother reset). Memory and time thus follow the events and the steps with data, not the
+time span (one outlier timestamp at 1e11 µs was 10^8 rows).
 """
 
 from __future__ import annotations
