@@ -122,3 +122,18 @@ def test_dense_table_on_request(tmp_path) -> None:
     # the public writer takes expanded arrays too
     write_predictions_table(tmp_path / "again.csv", expand_gaps(pred), "csv")
     assert (tmp_path / "again.csv").read_text() == dense.table.read_text()
+
+
+def test_spans_do_not_depend_on_the_chunking() -> None:
+    a = make_stream(duration_us=20_000, rate_per_ms=800, seed=1)
+    b = make_stream(duration_us=20_000, rate_per_ms=800, seed=2, t0=700_000)
+    stream = EventStream.concatenate([a, b])
+    runs = []
+    for chunks in ([stream], [stream[i : i + 777] for i in range(0, len(stream), 777)]):
+        tr = Tracker(FakeNet(), EC, batch_size=8, gap_min_steps=32)
+        runs.append(list(tr.run_batches(chunks)))
+    assert [b.gap for b in runs[0] if b.gap] == [b.gap for b in runs[1] if b.gap] != []
+    for key in FIELDS:
+        np.testing.assert_array_equal(
+            *(np.concatenate([getattr(x, key) for x in r]) for r in runs), err_msg=key
+        )

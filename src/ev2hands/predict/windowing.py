@@ -61,9 +61,6 @@ class NoDataSpan:
     stride_us: int
     num_events: int
 
-    def __len__(self) -> int:
-        return 0  # no per-window rows
-
     @property
     def t_last_us(self) -> int:
         """End of the span's last window (µs)."""
