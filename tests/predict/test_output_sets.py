@@ -143,3 +143,19 @@ def test_a_run_refused_for_a_bad_option_leaves_the_earlier_set_complete(recordin
         with pytest.raises(ValueError, match=r"stl|xlsx|video\.avi"):
             track_recording(recordings[1], output_dir=tmp_path, tracker=_tracker(), progress=False, **bad)
     assert load_predictions(first.predictions)["meta"]["run_id"] == first.run_id
+
+
+def test_an_edited_record_never_removes_or_reads_files_outside_the_set(recordings, tmp_path) -> None:
+    out = tmp_path / "out"
+    track_recording(recordings[0], output_dir=out, tracker=_tracker(), video=None, progress=False)
+    (out / "notes.txt").write_text("mine")
+    (tmp_path / "secret.txt").write_text("outside")
+    record = json.loads((out / COMPLETION_RECORD).read_text())
+    record["outputs"] += ["notes.txt", "../secret.txt"]
+    record["files"]["../secret.txt"] = {"size": 7, "sha256": "0" * 64}
+    (out / COMPLETION_RECORD).write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"'\.\./secret\.txt' lies outside"):
+        check_output_set(out)
+    track_recording(recordings[1], output_dir=out, tracker=_tracker(), video=None, progress=False)
+    assert (out / "notes.txt").read_text() == "mine" and (tmp_path / "secret.txt").exists()
+    assert sorted(check_output_set(out)["files"]) == ["predictions.npz", "summary.json"]

@@ -56,7 +56,8 @@ GAP_KEYS = ("gap_t_us", "gap_steps", "gap_num_events")
 HANDS = ("left", "right")
 #: The completion record of an output folder (written last by a run, see the module docstring).
 COMPLETION_RECORD = "completion.json"
-#: Names a tracking run may write in its output folder (besides the video, named by the caller).
+#: Names a tracking run may write in its output folder (besides the video, named by the caller); only these
+#: (and ``.gif``/``.mp4`` files) of a previous set are ever removed.
 OUTPUT_NAMES = ("predictions.npz", "predictions.csv", "predictions.parquet", "meshes", "meshes.glb",
                 "summary.json")  # fmt: skip
 
@@ -264,7 +265,8 @@ def finish_output_set(
     names = list(dict.fromkeys(outputs))
     for old in previous:
         stale = output_dir / old
-        if old not in names and Path(old).name == old and old != COMPLETION_RECORD:
+        ours = old in OUTPUT_NAMES or Path(old).suffix.lower() in (".gif", ".mp4")  # never a user's file
+        if old not in names and ours and Path(old).name == old:
             if stale.is_dir() and not stale.is_symlink():
                 shutil.rmtree(stale, ignore_errors=True)
             elif stale.exists() or stale.is_symlink():
@@ -311,6 +313,8 @@ def check_output_set(
             )
     for rel, entry in files.items():
         path = output_dir / rel
+        if Path(rel).is_absolute() or ".." in Path(rel).parts:
+            raise ValueError(f"{record_path}: entry {rel!r} lies outside {output_dir}")
         if not path.is_file():
             raise ValueError(f"{output_dir}: incomplete output set of run {run_id}: {rel} is missing")
         try:
