@@ -59,7 +59,7 @@ def _read_rows(path: Path) -> tuple[list[str], list[dict[str, str]], bool]:
 
 def _csv_text(keys: list[str], rows: list[dict[str, Any]]) -> str:
     buffer = io.StringIO(newline="")
-    writer = csv.DictWriter(buffer, fieldnames=keys)
+    writer = csv.DictWriter(buffer, fieldnames=keys, extrasaction="ignore")  # a garbled row's overflow
     writer.writeheader()
     writer.writerows(rows)
     return buffer.getvalue()
@@ -96,7 +96,8 @@ class _HistoryWriter(ExperimentWriter):
             atomic_write_text(path, _csv_text(self.metrics_keys, self.metrics))
         else:
             with open(path, "a", newline="") as fh:
-                csv.DictWriter(fh, fieldnames=self.metrics_keys).writerows(self.metrics)
+                writer = csv.DictWriter(fh, fieldnames=self.metrics_keys, extrasaction="ignore")
+                writer.writerows(self.metrics)
         self.metrics = []
 
     def _merge_history(self, path: Path) -> None:
@@ -138,6 +139,9 @@ class AtomicCheckpointIO(TorchCheckpointIO):
     ) -> None:
         import torch
 
+        if "://" in str(path):  # remote storage (fsspec): Lightning's own transaction
+            super().save_checkpoint(checkpoint, path, storage_options)
+            return
         if storage_options is not None:
             raise TypeError(f"{type(self).__name__}.save_checkpoint takes no storage_options")
         path = Path(path)
