@@ -9,7 +9,7 @@ defaults:
   - paths: default
   - data: synthetic
   - representation: ec
-  - augment: none
+  - augment: default   # raw-event + geometric augmentation of the train split (conf/augment/)
   - model: small
   - attention: feature_wise
   - seg: supervised

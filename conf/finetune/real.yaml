@@ -5,6 +5,7 @@
 defaults:
   - override /data: real
   - override /loss: real
+  - override /augment: none   # the geometric options are synthetic-only (real items carry no MANO GT)
 finetune:
   name: real
 model:

@@ -63,21 +63,22 @@ class EpochSampler(DistributedSampler):
 def build_augment(augment: Augment | Mapping[str, Any] | None) -> Augment | None:
     """``None``, an ``EventAugmentation`` / callable ``augment(stream, rng) -> stream``, or a mapping of
     :class:`ev2hands.events.augment.EventAugmentation` fields (e.g. ``{"noise_fraction": 0.03,
-    "polarity_swap_prob": 0.1, "window_scale_range": [0.8, 1.25]}``; an empty mapping: no augmentation)."""
+    "polarity_swap_prob": 0.1, "window_scale_range": [0.8, 1.25]}``, or the geometric ones
+    ``{"rotate_deg": 180, "tilt_deg": 10, "mirror_prob": 0.5}``, alone or combined). A mapping that is empty
+    or whose options are all off (0 / null): no augmentation."""
     if augment is None or callable(augment) or hasattr(augment, "apply"):
         return augment
     if isinstance(augment, Mapping):
         from ev2hands.events.augment import EventAugmentation
 
         options = dict(augment)
-        if not options:
-            return None
         if options.get("window_scale_range") is not None:
             options["window_scale_range"] = tuple(options["window_scale_range"])
         try:
-            return EventAugmentation(**options)
+            built = EventAugmentation(**options)
         except TypeError as exc:
             raise ValueError(f"augment: unknown option(s) in {sorted(options)} ({exc})") from exc
+        return None if built == EventAugmentation() else built
     raise ValueError(f"augment must be None, a callable or a mapping, got {type(augment).__name__}")
 
 
@@ -182,7 +183,8 @@ class SyntheticEventsDataModule(_EventDataModule):
     """Train/val/test :class:`~ev2hands.data.synthetic.SyntheticEventsDataset` s from the manifest's splits.
 
     Window and representation arguments are those of the dataset; ``augment`` (callable or mapping, see
-    :func:`build_augment`) applies to the train split only. ``pin_memory=None`` pins only when CUDA is
+    :func:`build_augment`, including the geometric ``rotate_deg``, ``tilt_deg``, ``mirror_prob``) applies to
+    the train split only; val and test items are never augmented. ``pin_memory=None`` pins only when CUDA is
     available; workers persist only when ``num_workers > 0``. ``verify`` (``"quick"`` default, ``"full"``,
     ``"none"``): how much every shard is checked against the manifest when a split is opened
     (:mod:`ev2hands.data.verify`). ``max_val_windows``: validate on at most this many windows, evenly spaced
@@ -255,7 +257,9 @@ class RealEventsDataModule(_EventDataModule):
     ``train_subjects`` / ``val_subjects`` / ``test_subjects``: subject ids (``3`` matches
     ``subject_3_event.pickle`` and ``hands_3_event.pickle``) or recording names (``"hands_2"``). A subject
     without a recording raises a ``ValueError``; a split with no subjects has no loader (``val``: an empty
-    list, which Lightning skips). ``max_val_windows`` as in :class:`SyntheticEventsDataModule`.
+    list, which Lightning skips). ``max_val_windows`` as in :class:`SyntheticEventsDataModule`. ``augment``:
+    the raw-event options only; the geometric ones (``rotate_deg``, ``tilt_deg``, ``mirror_prob``) raise a
+    ``ValueError``, since a real item carries no MANO GT to move with its events.
     """
 
     def __init__(
@@ -295,6 +299,11 @@ class RealEventsDataModule(_EventDataModule):
         if overlap:
             warnings.warn(f"subjects {sorted(overlap)} are in both train and test", stacklevel=2)
         self.augment = build_augment(augment)
+        if getattr(self.augment, "geometric", None) is not None:
+            raise ValueError(
+                f"RealEventsDataModule({self.root}): augment.rotate_deg / tilt_deg / mirror_prob are "
+                "synthetic-only (they move the MANO GT with the events); set them to 0 (e.g. augment=none)"
+            )
         self.dataset_kwargs: dict[str, Any] = dict(
             representation=representation, window_us=window_us, stride_us=stride_us, min_events=min_events,
             num_points=num_points, counts=counts, undistort=undistort, seed=seed,

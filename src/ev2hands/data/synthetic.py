@@ -13,10 +13,12 @@ import h5py
 import numpy as np
 import torch
 
+from ev2hands.events.geometric import GeometricTransform, warp_events
 from ev2hands.events.stream import EventStream
 
 from .base import WindowDataset, progress
 from .encode import check_representation, encode_window
+from .geometric_targets import hand_param_spaces, transform_targets
 from .targets import project_joints, zero_missing_hands
 from .verify import DatasetIntegrityError, check_item, check_manifest_splits, check_verify, read_shard_arrays
 from .windows import WindowIndex, sequence_windows
@@ -121,7 +123,10 @@ class SyntheticEventsDataset(WindowDataset):
             :mod:`ev2hands.data.verify`. Each item also checks its own events and targets.
         augment: an ``EventAugmentation`` (or a callable ``augment(stream, rng) -> stream``) applied to the
             raw events when ``train=True``; its ``window_scale_range`` re-cuts time windows as
-            ``[t_end - w', t_end)`` (looking back at most the window's own number of events).
+            ``[t_end - w', t_end)`` (looking back at most the window's own number of events). Its geometric
+            options (``rotate_deg``, ``tilt_deg``, ``mirror_prob``) first move the raw window's events
+            (:func:`ev2hands.events.geometric.warp_events` with the shard's ``K``) and the targets
+            (:func:`ev2hands.data.geometric_targets.transform_targets`) by one drawn camera rotation/mirror.
         seed: base seed; item ``i`` uses ``item_seed(seed, i)`` in evaluation and
             ``item_seed(seed, i, epoch)`` in training (see :meth:`set_epoch`).
     """
@@ -190,6 +195,21 @@ class SyntheticEventsDataset(WindowDataset):
             raise ValueError(f"{manifest_path}: split {split!r} has no non-empty windows in {files}")
         self._files: dict[int, dict[str, h5py.Dataset]] = {}
         self._pid = os.getpid()
+        geometric = getattr(augment, "geometric", None) if self.train else None
+        self.geometric = geometric
+        self._hand_spaces = (
+            None
+            if geometric is None
+            else hand_param_spaces(self.manifest.get("hand_model", {}), str(manifest_path))
+        )
+
+    def geometric_transform(self, seed: int) -> GeometricTransform | None:
+        """The camera rotation / mirror of a training item with seed ``seed`` (``None`` when off); drawn from
+        its own generator, so the other augmentations' draws do not change when it is switched on."""
+        if self.geometric is None or not self.train:
+            return None
+        transform = self.geometric.sample(np.random.default_rng([int(seed), 0x6E0]))
+        return None if transform.is_identity else transform
 
     def _index_shard(
         self,
@@ -275,11 +295,19 @@ class SyntheticEventsDataset(WindowDataset):
         t_end = int(self.index.t_end_us[i])
 
         path = self.root / shard.file
+        transform = self.geometric_transform(seed)
 
         def read(i0: int, i1: int) -> EventStream:
+            nonlocal transform
             x, y, t, p, label = (_read(h[f"events/{k}"], np.s_[i0:i1], path) for k in EVENT_FIELDS)
             check_item(path, x, y, t, p, label, shard.width, shard.height, {}, np.zeros(2, bool), i0, g)
-            return EventStream(x, y, t, p, shard.width, shard.height, label)
+            stream = EventStream(x, y, t, p, shard.width, shard.height, label)
+            if transform is not None:
+                warped = warp_events(stream, shard.K, transform)
+                if len(warped):
+                    return warped
+                transform = None  # every event left the sensor: this item keeps its own view
+            return stream
 
         stream = self.training_events(h["events/t"], read, int(shard.event_offset[seq]), s, e, t_end, seed)
         events, point_labels = encode_window(
@@ -295,6 +323,8 @@ class SyntheticEventsDataset(WindowDataset):
         }
         check_item(path, *([np.zeros(0, np.int64)] * 5), shard.width, shard.height, raw, present, s, g)
         hands = zero_missing_hands(raw, present)
+        if transform is not None:
+            hands, present = transform_targets(hands, present, transform, self._hand_spaces)
         action_id = int(shard.sequence_action[seq])
         item: dict[str, Any] = {
             "events": torch.from_numpy(events),

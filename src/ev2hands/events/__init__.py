@@ -20,6 +20,9 @@ _EXPORTS = {
     "event_clouds": "representations",
     "EventClouds": "representations",
     "EventAugmentation": "augment",
+    "GeometricAugmentation": "geometric",
+    "GeometricTransform": "geometric",
+    "warp_events": "geometric",
     "lnes": "representations",
 }
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .geometric import GeometricAugmentation
 from .stream import EventStream
 
 __all__ = [
@@ -150,6 +151,11 @@ class EventAugmentation:
     Applied in this order by :meth:`apply`: dropout → per-event polarity swaps → window polarity flip →
     position jitter → time jitter → noise events (noise is added last, so it is not jittered or dropped).
 
+    The geometric options (``rotate_deg``, ``tilt_deg``, ``mirror_prob``: :attr:`geometric`) are *not*
+    applied by :meth:`apply`: they move the targets too, so the dataset that builds an item applies them to
+    the raw window first (before :meth:`apply`) and to its GT
+    (:class:`~ev2hands.data.SyntheticEventsDataset`).
+
     Attributes:
         noise_fraction: expected noise events per (remaining) real event; the count is Poisson distributed
             (the official Ev2Hands-S code adds K/32, i.e. 1/32 per point).
@@ -162,6 +168,9 @@ class EventAugmentation:
         dropout_prob: per-event removal probability.
         window_scale_range: ``(low, high)`` factor for :func:`jitter_window_us` (used by window samplers via
             :meth:`window_us`), or ``None``.
+        rotate_deg: camera roll about the optical axis, uniform in ``±rotate_deg`` degrees (0: off).
+        tilt_deg: camera pitch and yaw, each uniform in ``±tilt_deg`` degrees (0: off).
+        mirror_prob: probability of a horizontal mirror that swaps the hands (0: off).
     """
 
     noise_fraction: float = 0.0
@@ -172,6 +181,9 @@ class EventAugmentation:
     polarity_flip_prob: float = 0.0
     dropout_prob: float = 0.0
     window_scale_range: tuple[float, float] | None = None
+    rotate_deg: float = 0.0
+    tilt_deg: float = 0.0
+    mirror_prob: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("polarity_swap_prob", "polarity_flip_prob", "dropout_prob"):
@@ -179,6 +191,13 @@ class EventAugmentation:
         for name in ("noise_fraction", "noise_rate_hz_per_pixel", "position_jitter_px", "time_jitter_us"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        GeometricAugmentation(self.rotate_deg, self.tilt_deg, self.mirror_prob)  # checks the ranges
+
+    @property
+    def geometric(self) -> GeometricAugmentation | None:
+        """The camera rotation / mirror part, or ``None`` when all three options are 0."""
+        geometric = GeometricAugmentation(self.rotate_deg, self.tilt_deg, self.mirror_prob)
+        return geometric if geometric.enabled else None
 
     def window_us(self, window_us: int, rng: np.random.Generator) -> int:
         """The (jittered) window length a sampler should use; unchanged without ``window_scale_range``."""

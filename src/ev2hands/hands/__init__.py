@@ -18,6 +18,10 @@ _EXPORTS = {
     "write_standin_pickle": "standin",
     "collision_percentage": "penetration",
     "PenetrationLoss": "penetration",
+    "HandParamSpace": "mirror",
+    "mirror_axis_angle": "mirror",
+    "mirror_hand_params": "mirror",
+    "rotate_hand_params": "mirror",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Any
 
@@ -71,6 +72,9 @@ def compute_prior(datamodule: Any, max_samples: int = 2048, split: str = "train"
     dataset = getattr(datamodule, f"{split}_set")
     if dataset is None or len(dataset) == 0:
         raise ValueError(f"compute_prior: the {split} split has no windows")
+    if getattr(dataset, "train", False):  # the split's own targets: training augmentation moves the GT
+        dataset = copy.copy(dataset)
+        dataset.train = False
     count = min(int(max_samples), len(dataset))
     indices = np.unique(np.linspace(0, len(dataset) - 1, count).round().astype(np.int64))
     keys = ("global_orient", "hand_pose", "betas", "transl", "joints")
