@@ -312,3 +312,14 @@ def test_rotation_about_the_optical_axis_keeps_depth_and_turns_the_image() -> No
     np.testing.assert_allclose(moved["joints"][..., 2], hands["joints"][..., 2], atol=1e-6)
     np.testing.assert_allclose(moved["joints"][..., 0], -hands["joints"][..., 1], atol=1e-6)
     np.testing.assert_allclose(moved["joints"][..., 1], hands["joints"][..., 0], atol=1e-6)
+
+
+def test_a_draw_that_moves_every_event_off_the_sensor_keeps_the_item_unaugmented(
+    hand_dataset: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    plain, augmented = _dataset(hand_dataset, None), _dataset(hand_dataset, GEOMETRIC)
+    away = GeometricTransform(camera_rotation(0.0, 0.0, 45.0))  # yaw 45°: images shift by f > W pixels
+    monkeypatch.setattr(augmented, "geometric_transform", lambda seed: away)
+    a, b = plain[(0, 4)], augmented[(0, 4)]
+    for key in ("events", "point_labels", "joints", "joints_2d", "global_orient", "transl", "present"):
+        torch.testing.assert_close(b[key], a[key], msg=key)
