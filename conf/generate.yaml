@@ -42,6 +42,14 @@ variety:
   speed: [0.3, 0.8]
   pause_probability: 0.25         # a smooth stop of `pause_s` seconds at a random time
   pause_s: [0.05, 0.3]
+  hand_free_probability: 0.1      # no hand at all: background, distractors, flicker, noise (presence: "no hand")
+  prior_probability: 0.75         # the action re-posed by the continuous pose prior (synth/motion/prior.py)
+  prior:
+    pca_std: 0.7                  # key-pose mixture + N(0, pca_std²) per PCA coefficient (|c| <= 2)
+    articulation: [0.2, 0.6]      # finger motion amplitude (PCA units) ...
+    articulation_hz: [1.0, 4.0]   # ... and frequencies
+    wrist_rotation_deg: 40.0      # each hand turned about its wrist, angle uniform in [0, this]
+    speed: [1.0, 1.0]             # every curve of the action played this many times faster
 
 camera:
   preset: davis346   # davis346 | davis240 | custom
@@ -72,6 +80,7 @@ scene:
   photo_probability: 0.5
   distractors_max: 2
   distractor_probability: 0.6
+  hand_free_distractor_speed_mps: 1.0   # a sequence without hands always has a distractor, this fast at most
 
 sampling:
   max_px: 0.5

@@ -1,11 +1,20 @@
-# CPU demo size (make demo): many short clips rather than a few long ones (a 30 ms clip holds one pose, and
-# the demo network learns from the number of distinct poses), 10.6 s simulated, ~1 min on 2 cores.
-# variety: false -- frontal views at the calibrated distance, both hands, native speed (issue-9 scene variety
-# off): the demo must learn in ~12 CPU minutes. Turn it on with variety.enabled=true.
+# CPU demo size (make demo): many very short clips, each a new pose drawn from the continuous pose prior
+# around the action library (synth/motion/prior.py), with the scene variety of real recordings on (single
+# hands, hand-free clips, views, distances; no slow motion or pauses: a 10 ms clip would stand still).
+# A 10 ms clip (1-2 count windows of 2,048 events) costs about as much CPU as its fixed set-up, so the number
+# of clips, not their length, buys poses. Measured against the previous quick size (256 x 30 ms, variety off),
+# same machine, back to back (docs/benchmarks.md, "Distinct poses per CPU minute").
+# Narrower mixes: size.variety.view_probability=0 size.variety.hand_free_probability=0 ... or
+# variety.enabled=false (which also turns the pose prior off: the 8 actions only).
 name: quick
-sequences_per_shard: 64
-variety: false
+sequences_per_shard: 256
+variety:
+  slow_probability: 0.0
+  pause_probability: 0.0
+  prior_probability: 1.0
+  prior:
+    speed: [1.0, 2.0]
 splits:
-  train: {num_sequences: 256, num_subjects: 64, duration_s: 0.03}
-  val: {num_sequences: 32, num_subjects: 8, duration_s: 0.03, action_offset: 3}
-  test: {num_sequences: 64, num_subjects: 16, duration_s: 0.03, action_offset: 0}
+  train: {num_sequences: 2560, num_subjects: 256, duration_s: 0.01}
+  val: {num_sequences: 64, num_subjects: 8, duration_s: 0.01, action_offset: 3}
+  test: {num_sequences: 128, num_subjects: 16, duration_s: 0.01, action_offset: 0}

@@ -142,7 +142,7 @@ def plan_dataset(cfg: dict[str, Any]) -> list[ShardSpec]:
     if cfg.get("variety"):
         from ev2hands.synth.motion.variety import draw_variety
 
-        draw_variety(cfg["variety"], 0)  # checks keys and ranges
+        draw_variety(variety_config(cfg), 0)  # checks keys and ranges
     size = cfg["size"]
     seed = int(cfg["seed"])
     actions = _actions(cfg)
@@ -286,6 +286,14 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
 
     subject = make_subject(seq.subject_id, seed=int(cfg["seed"]))
     params = dict((cfg.get("motion", {}).get("params") or {}).get(seq.action) or {})
+    varied = variety_enabled(cfg)
+    variety = variety_config(cfg)
+    prior = None
+    if varied:
+        from ev2hands.synth.motion.variety import draw_variety
+
+        if draw_variety(variety, seq.variety_seed_sequence())["prior"]:
+            prior = dict(variety.get("prior") or {})
     motion = make_action(
         seq.action,
         seq.duration_s / time_scale,
@@ -294,28 +302,45 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
         models=models,
         num_pca_comps=num_pca,
         time_scale=time_scale,
+        prior=prior,
         **params,
     )
-    if variety_enabled(cfg):
+    if varied:
         from ev2hands.synth.motion.variety import apply_variety
 
-        motion = apply_variety(motion, cfg["variety"], seq.variety_seed_sequence(), models)
+        motion = apply_variety(motion, variety, seq.variety_seed_sequence(), models)
     return motion
 
 
 def variety_enabled(cfg: dict[str, Any]) -> bool:
     """Whether procedural sequences get the scene variety of ``cfg.variety``. ``enabled: null`` = the size's
-    ``variety`` (the ``quick`` demo size: off), else auto: on, except with ``sensor=ideal``, which reproduces
-    the generator's earlier output."""
+    ``variety`` (``true``/``false``, or a mapping = on with those keys overriding ``cfg.variety``), else auto:
+    on, except with ``sensor=ideal``, which reproduces the generator's earlier output."""
     variety = cfg.get("variety")
     if not variety:
         return False
     enabled = variety.get("enabled")
     if enabled is None:
         enabled = (cfg.get("size") or {}).get("variety")
+        if isinstance(enabled, dict):
+            enabled = True
     if enabled is None:
         return (cfg.get("sensor") or {}).get("name", "ideal") != "ideal"
     return bool(enabled)
+
+
+def variety_config(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The ``variety`` settings in force: ``cfg.variety`` with the size's ``variety`` mapping (if it is one)
+    merged over it (``prior`` merged key by key)."""
+    variety = dict(cfg.get("variety") or {})
+    size_variety = (cfg.get("size") or {}).get("variety")
+    if isinstance(size_variety, dict):
+        for key, value in size_variety.items():
+            if key == "prior" and isinstance(value, dict):
+                variety["prior"] = {**dict(variety.get("prior") or {}), **value}
+            else:
+                variety[key] = value
+    return variety
 
 
 def _truncated(motion: Any, duration_s: float) -> Any:

@@ -213,16 +213,40 @@ class ShardWriter:
         self._last_gt_t = -1
         self._label_counts = np.zeros(_NUM_LABELS, dtype=np.int64)
         self._sensor: list[dict[str, Any]] = []
+        self._pending: dict[str, list[np.ndarray]] = {}
+        self._rows: dict[str, int] = {}
 
     # -- appending ---------------------------------------------------------------------------------------
-    @staticmethod
-    def _append(ds: h5py.Dataset, values: np.ndarray) -> None:
+    def _append(self, ds: h5py.Dataset, values: np.ndarray) -> None:
+        """Queue rows for ``ds``; whole chunks are written as soon as they are complete (each compressed
+        chunk is written once: appending short pieces to HDF5 would re-compress the last chunk each time)."""
         n = values.shape[0]
         if n == 0:
             return
-        start = ds.shape[0]
-        ds.resize(start + n, axis=0)
-        ds[start : start + n] = values
+        name = ds.name
+        pending = self._pending.setdefault(name, [])
+        pending.append(np.array(values, copy=True))
+        self._rows[name] = self._rows.get(name, 0) + n
+        chunk_rows = ds.chunks[0]
+        if sum(len(v) for v in pending) >= chunk_rows:
+            self._flush(ds, whole_chunks=True)
+
+    def _flush(self, ds: h5py.Dataset, whole_chunks: bool = False) -> None:
+        """Write the queued rows of ``ds`` (only whole chunks of them if ``whole_chunks``)."""
+        pending = self._pending.get(ds.name)
+        if not pending:
+            return
+        data = np.concatenate(pending) if len(pending) > 1 else pending[0]
+        count = len(data) - len(data) % ds.chunks[0] if whole_chunks else len(data)
+        if count:
+            start = ds.shape[0]
+            ds.resize(start + count, axis=0)
+            ds[start : start + count] = data[:count]
+        self._pending[ds.name] = [data[count:]] if count < len(data) else []
+
+    def _num_rows(self, name: str) -> int:
+        """Rows appended to dataset ``name`` so far (written or queued)."""
+        return self._rows.get(name, 0)
 
     def _check_io(self) -> None:
         """Raise the first write error (full disk, size limit) as an ``OSError`` naming the shard."""
@@ -304,9 +328,8 @@ class ShardWriter:
         if not self._seq_open:
             raise RuntimeError("end_sequence without begin_sequence")
         self._seq_open = False
-        f = self._file
-        self._event_offsets.append(int(f["events/t"].shape[0]))
-        self._gt_offsets.append(int(f["gt/t"].shape[0]))
+        self._event_offsets.append(self._num_rows("/events/t"))
+        self._gt_offsets.append(self._num_rows("/gt/t"))
         end = max(self._seq_start + self._seq_meta["duration_us"][-1], self._last_event_t, self._last_gt_t)
         self._cursor_us = end + self.gap_us
 
@@ -316,6 +339,10 @@ class ShardWriter:
         if self._seq_open:
             raise RuntimeError("finish called inside an open sequence")
         f = self._file
+        for group in ("events", "gt"):
+            for ds in f[group].values():
+                self._flush(ds)
+        self._check_io()
         f.create_dataset("sequences/event_offset", data=np.asarray(self._event_offsets, dtype=np.int64))
         f.create_dataset("sequences/gt_offset", data=np.asarray(self._gt_offsets, dtype=np.int64))
         f.create_dataset("sequences/action", data=np.asarray(self._seq_meta["action"], dtype=np.int16))

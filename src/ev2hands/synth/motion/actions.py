@@ -15,8 +15,8 @@ on a dense time grid, every vertex of one hand lies at least ``margin`` beyond e
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -532,6 +532,24 @@ def _separation_gaps(vertices: np.ndarray, axis: np.ndarray, first: int) -> np.n
     return along[:, 1 - first].min(axis=-1) - along[:, first].max(axis=-1)
 
 
+def _reposed(
+    layout: _Layout, name: str, prior: Mapping[str, Any], geometry: HandGeometry, key: tuple[int, ...]
+) -> _Layout:
+    """``layout`` with its spec re-posed by the pose prior (seeded by ``SeedSequence(key)``)."""
+    from ev2hands.synth.motion.prior import repose
+
+    rng = np.random.default_rng(np.random.SeedSequence(key))
+    dims = layout.spec.pca0.shape[-1]
+
+    def other_key_pose(r: np.random.Generator) -> np.ndarray:
+        others = [a for a in ACTIONS if a != name]
+        other = others[int(r.integers(len(others)))]
+        spec = _BUILDERS[other](_Params({}, r, other), r, geometry, dims).spec
+        return spec.pca0 + spec.pca(np.array([r.uniform(0.0, 10.0)]))[0]
+
+    return replace(layout, spec=repose(layout.spec, rng, prior, other_key_pose))
+
+
 def make_action(
     name: str,
     duration_s: float,
@@ -542,6 +560,7 @@ def make_action(
     num_pca_comps: int = 6,
     time_scale: float = 1.0,
     keep_in_view: bool = True,
+    prior: Mapping[str, Any] | None = None,
     **params: Any,
 ) -> ProceduralMotion:
     """Build one of :data:`ACTIONS` as a real-time :class:`MotionSequence` of ``duration_s`` seconds.
@@ -552,6 +571,9 @@ def make_action(
     (m, wrist depth), ``lateral`` (m), ``height`` (m, wrist y), ``spacing`` (m between wrists),
     ``frequency`` (Hz), ``margin`` (m, minimum gap between the hands). ``keep_in_view`` pushes both hands
     back along the optical axis (constant offset) until every vertex projects inside the DAVIS346 image.
+    ``prior`` (a mapping of :data:`~ev2hands.synth.motion.prior.PRIOR_KEYS`, may be empty) re-poses the
+    action by the continuous pose prior of :mod:`ev2hands.synth.motion.prior` before the calibration, from
+    its own random stream (the action's parameter draws are unchanged).
     """
     if name not in ACTIONS:
         raise ValueError(f"action: unknown name {name!r}; valid actions: {', '.join(ACTIONS)}")
@@ -572,6 +594,8 @@ def make_action(
     p = _Params(params, rng, name)
     layout = _BUILDERS[name](p, rng, geometry, min(int(num_pca_comps), NUM_ANIMATED_PCA))
     p.check_unused()
+    if prior is not None:
+        layout = _reposed(layout, name, prior, geometry, (int(seed), ACTIONS.index(name), subject_id + 1, 1))
     pca_bound = np.abs(layout.spec.pca0) + layout.spec.pca.bound
     if np.any(pca_bound > PCA_LIMIT + 1e-9):
         raise ValueError(

@@ -3,6 +3,10 @@
 :func:`apply_variety` wraps a :class:`~ev2hands.synth.motion.actions.ProceduralMotion` in a
 :class:`VariedMotion` that, drawn per sequence from the ``variety`` config:
 
+* **no hand**: both hands are absent for the whole sequence (``present`` false for both, parameters zero):
+  only the background, the distractors, flicker and sensor noise make events, all labelled background or
+  noise, so that presence learns "no hand" (the scene then always has a distractor, moving faster:
+  ``SceneConfig.hand_free_distractor_speed_mps``);
 * **single hand**: one hand (left or right, 50/50) is absent for the whole sequence (``present`` false,
   its parameters zero — as an InterHand2.6M frame without that hand);
 * **viewpoint**: the camera looks at the hands from another direction — the hands are turned rigidly about
@@ -11,7 +15,9 @@
 * **distance**: the pair is moved along the viewing ray by ``distance_scale`` (> 1: farther, smaller);
 * **slower motion**: the action plays at ``speed`` (< 1) of its native speed;
 * **pauses**: the motion slows smoothly (40 ms raised-cosine ramp) to a standstill, stays still for
-  ``pause_s`` seconds and resumes, centred at a uniform random time.
+  ``pause_s`` seconds and resumes, centred at a uniform random time;
+* **pose prior**: with ``prior_probability`` the action is re-posed by the continuous pose prior of
+  :mod:`ev2hands.synth.motion.prior` (settings ``prior``), inside ``make_action`` (before its calibration).
 
 The transform changes the motion itself, so the rendered hands and the GT (joints, MANO parameters,
 ``present``) stay aligned. After the transform the pair is pushed back along the optical axis if needed to
@@ -48,6 +54,9 @@ VARIETY_KEYS = {
     "speed": [1.0, 1.0],
     "pause_probability": 0.0,
     "pause_s": [0.0, 0.0],
+    "hand_free_probability": 0.0,
+    "prior_probability": 0.0,
+    "prior": {},
 }
 """Keys of the ``variety`` config node with their neutral values (no variety)."""
 
@@ -76,6 +85,10 @@ def _check(cfg: Mapping[str, Any]) -> dict[str, Any]:
         if key.endswith("_probability"):
             if not 0.0 <= float(value) <= 1.0:
                 raise ValueError(f"variety.{key} must lie in [0, 1], got {value}")
+        elif key == "prior":
+            from ev2hands.synth.motion.prior import check_prior
+
+            check_prior(value)
         elif isinstance(neutral, list):
             if not (
                 isinstance(value, (list, tuple)) and len(value) == 2 and float(value[0]) <= float(value[1])
@@ -87,13 +100,15 @@ def _check(cfg: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def draw_variety(cfg: Mapping[str, Any], seed: np.random.SeedSequence | int) -> dict[str, Any]:
-    """One sequence's variety: ``absent_hand`` (None, 0 left, 1 right), ``rotation`` (3,3) as nested lists,
-    ``tilt/yaw/roll_deg``, ``distance_scale``, ``speed``, ``pause_s``, ``pause_at`` (share of the duration).
+    """One sequence's variety: ``hand_free`` (both hands absent), ``absent_hand`` (None, 0 left, 1 right),
+    ``tilt/yaw/roll_deg``, ``distance_scale``, ``speed``, ``pause_s``, ``pause_at`` (share of the duration),
+    ``prior`` (re-pose by the pose prior).
 
-    Every draw is made whether or not it is used (a fixed order), so one probability never shifts others.
+    Every draw is made whether or not it is used (a fixed order), so one probability never shifts others;
+    the draws added later (``hand_free``, ``prior``) come after the first twelve, which are unchanged.
     """
     c = _check(cfg)
-    u = np.random.default_rng(seed).random(12)
+    u = np.random.default_rng(seed).random(14)
 
     def span(key: str, x: float) -> float:
         lo, hi = (float(v) for v in c[key])
@@ -103,8 +118,12 @@ def draw_variety(cfg: Mapping[str, Any], seed: np.random.SeedSequence | int) -> 
     tilt = span("view_tilt_deg", u[3]) if view else 0.0
     yaw = span("view_yaw_deg", u[4]) if view else 0.0
     roll = span("view_roll_deg", u[5]) if view else 0.0
+    hand_free = bool(u[12] < float(c["hand_free_probability"]))
     return {
-        "absent_hand": (int(u[1] < 0.5) if u[0] < float(c["single_hand_probability"]) else None),
+        "hand_free": hand_free,
+        "absent_hand": (
+            int(u[1] < 0.5) if u[0] < float(c["single_hand_probability"]) and not hand_free else None
+        ),
         "tilt_deg": tilt,
         "yaw_deg": yaw,
         "roll_deg": roll,
@@ -112,6 +131,7 @@ def draw_variety(cfg: Mapping[str, Any], seed: np.random.SeedSequence | int) -> 
         "speed": span("speed", u[8]) if u[7] < float(c["slow_probability"]) else 1.0,
         "pause_s": span("pause_s", u[10]) if u[9] < float(c["pause_probability"]) else 0.0,
         "pause_at": float(u[11]),
+        "prior": bool(u[13] < float(c["prior_probability"])),
     }
 
 
@@ -176,11 +196,12 @@ class VariedMotion(MotionSequence):
         transl = wrist - self.j0[None]
         present = present.copy()
         absent = self.variety.get("absent_hand")
-        if absent is not None:
-            present[:, int(absent)] = False
-            go[:, absent] = 0.0
-            pose[:, absent] = 0.0
-            transl[:, absent] = 0.0
+        hands = [0, 1] if self.variety.get("hand_free") else [] if absent is None else [int(absent)]
+        for hand in hands:
+            present[:, hand] = False
+            go[:, hand] = 0.0
+            pose[:, hand] = 0.0
+            transl[:, hand] = 0.0
         return go, pose, betas, transl, present
 
 
@@ -193,7 +214,8 @@ def apply_variety(
 
     v = draw_variety(cfg, seed)
     neutral = (
-        v["absent_hand"] is None
+        not v["hand_free"]
+        and v["absent_hand"] is None
         and v["tilt_deg"] == v["yaw_deg"] == v["roll_deg"] == 0.0
         and v["distance_scale"] == 1.0
         and v["speed"] == 1.0
@@ -205,5 +227,5 @@ def apply_variety(
     count = max(2, math.ceil(varied.native_duration_s * _CALIBRATION_RATE_HZ) + 1)
     go, pose, betas, transl, present = varied._evaluate(np.linspace(0.0, varied.native_duration_s, count))
     verts = hand_meshes(models, go, pose, betas, transl)[0][:, present[0]]
-    push = _depth_to_fit(verts)
+    push = _depth_to_fit(verts) if verts.size else 0.0
     return VariedMotion(motion, v, push) if push > 0 else varied

@@ -12,7 +12,9 @@ rasterizer's per-face object ids (0 background/forearm/distractor, 1 left hand, 
   the hand's wrist→middle-MCP axis (reversed) and a per-sequence elbow direction (away from the camera,
   downwards and outwards). Label 0.
 * **Distractors**: large ellipsoids (torso/arm-like) behind the hands moving slowly along smooth
-  sinusoidal paths; they create background events (label 0).
+  sinusoidal paths; they create background events (label 0). A sequence without hands always has at least
+  one, moving at up to ``hand_free_distractor_speed_mps`` (a passing arm or person), so its windows hold
+  events.
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ class SceneConfig:
     distractors_max: int = 2
     distractor_probability: float = 0.6
     distractor_max_speed_mps: float = 0.3
+    hand_free_distractor_speed_mps: float = 1.0
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> SceneConfig:
@@ -243,9 +246,12 @@ class Scene:
         self._cyl_ring, self._cyl_faces, _ = cylinder_mesh(config.forearm_segments)
         self._unit_sphere, self._sphere_faces = ellipsoid_mesh()
         self.distractors: list[_Distractor] = []
-        if config.distractors_max > 0 and rng.uniform() < config.distractor_probability:
+        # a sequence without hands always has a (faster) distractor: its only moving object
+        hand_free = not self._probe(motion).present.any()
+        speed = config.hand_free_distractor_speed_mps if hand_free else config.distractor_max_speed_mps
+        if config.distractors_max > 0 and (rng.uniform() < config.distractor_probability or hand_free):
             for _ in range(int(rng.integers(1, config.distractors_max + 1))):
-                self.distractors.append(self._random_distractor(rng))
+                self.distractors.append(self._random_distractor(rng, speed))
         self._face_cache: dict[tuple[bool, bool], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     # -- construction helpers ------------------------------------------------------------------------------
@@ -263,16 +269,21 @@ class Scene:
         return faces.astype(np.int64)
 
     @staticmethod
+    def _probe(motion: Any) -> Any:
+        """The motion at 5 times spread over the sequence (``HandMotion``)."""
+        return motion.sample(np.linspace(0, motion.duration_us, 5).round().astype(np.int64))
+
+    @staticmethod
     def _outward_signs(motion: Any) -> np.ndarray:
         """Per hand ±1: the image side (x sign) its elbow points to, from the hands' mean x positions."""
-        probe = motion.sample(np.linspace(0, motion.duration_us, 5).round().astype(np.int64))
+        probe = Scene._probe(motion)
         x = np.where(probe.present, probe.transl[..., 0], np.nan)
         mean_x = np.array([np.nanmean(x[:, s]) if np.any(probe.present[:, s]) else np.nan for s in (0, 1)])
         if np.all(np.isfinite(mean_x)) and mean_x[0] != mean_x[1]:
             return np.sign(mean_x - mean_x.mean())
         return np.where(np.isfinite(mean_x) & (mean_x != 0), np.sign(np.nan_to_num(mean_x)), [1.0, -1.0])
 
-    def _random_distractor(self, rng: np.random.Generator) -> _Distractor:
+    def _random_distractor(self, rng: np.random.Generator, max_speed_mps: float) -> _Distractor:
         kind = rng.integers(2)
         if kind == 0:
             radii = np.array([rng.uniform(0.12, 0.22), rng.uniform(0.2, 0.35), rng.uniform(0.08, 0.14)])
@@ -281,7 +292,7 @@ class Scene:
         rotation = rotvec_to_matrix(rng.normal(0, 0.6, size=3))
         centre = np.array([rng.uniform(-0.35, 0.35), rng.uniform(-0.15, 0.25), rng.uniform(1.0, 1.6)])
         freq = rng.uniform(0.2, 0.8, size=3)
-        max_amp = self.config.distractor_max_speed_mps / (2 * np.pi * freq)
+        max_amp = max_speed_mps / (2 * np.pi * freq)
         amplitude = rng.uniform(0.3, 1.0, size=3) * np.minimum(max_amp, np.array([0.12, 0.08, 0.1]))
         return _Distractor(
             radii=radii,
