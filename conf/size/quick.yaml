@@ -7,7 +7,7 @@
 # Narrower mixes: size.variety.view_probability=0 size.variety.hand_free_probability=0 ... or
 # variety.enabled=false (which also turns the pose prior off: the 8 actions only).
 name: quick
-sequences_per_shard: 256
+sequences_per_shard: 128
 variety:
   slow_probability: 0.0
   pause_probability: 0.0
@@ -15,6 +15,6 @@ variety:
   prior:
     speed: [1.0, 2.0]
 splits:
-  train: {num_sequences: 2560, num_subjects: 256, duration_s: 0.01}
-  val: {num_sequences: 64, num_subjects: 8, duration_s: 0.01, action_offset: 3}
-  test: {num_sequences: 128, num_subjects: 16, duration_s: 0.01, action_offset: 0}
+  train: {num_sequences: 768, num_subjects: 192, duration_s: 0.06, min_events: 2048}
+  val: {num_sequences: 32, num_subjects: 8, duration_s: 0.03, action_offset: 3}
+  test: {num_sequences: 64, num_subjects: 16, duration_s: 0.03, action_offset: 0}

@@ -134,3 +134,47 @@ def test_hand_free_sequences_in_a_generated_set(tmp_path) -> None:  # type: igno
     assert set(np.unique(labels).tolist()) <= {0, 3}  # background (distractors) and noise only
     assert (np.diff(offsets) > 0).all()  # every hand-free sequence has events (a forced distractor)
     assert distinct_pose_count(tmp_path, count=None)["total"] == 0
+
+
+def test_min_events_ends_a_clip_early_with_consistent_gt(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import h5py
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from ev2hands.paths import CONF_DIR
+    from ev2hands.synth.dataset.dataset import generate_dataset
+
+    overrides = [
+        "size=tiny",
+        "size.sequences_per_shard=2",
+        "size.splits.train.num_sequences=2",
+        "size.splits.train.duration_s=0.06",
+        "+size.splits.train.min_events=1500",
+        "size.splits.val.num_sequences=0",
+        "size.splits.test.num_sequences=0",
+        "variety.hand_free_probability=0",
+        "variety.slow_probability=0",
+        "variety.pause_probability=0",
+        "variety.single_hand_probability=0",
+        "variety.distance_scale=[0.9,1.0]",
+        "progress=false",
+    ]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = OmegaConf.to_container(compose("generate", overrides=[*overrides, f"output_dir={tmp_path}/a"]))
+    generate_dataset(cfg)
+    cfg["output_dir"] = f"{tmp_path}/b"
+    generate_dataset(cfg)
+    path_a, path_b = tmp_path / "a" / "train-00000.h5", tmp_path / "b" / "train-00000.h5"
+    assert path_a.read_bytes() == path_b.read_bytes()  # deterministic, byte for byte
+    with h5py.File(path_a) as f:
+        duration = f["sequences/duration_us"][()]
+        start = f["sequences/t_start_us"][()]
+        event_offset, gt_offset = f["sequences/event_offset"][()], f["sequences/gt_offset"][()]
+        event_t, gt_t = f["events/t"][()], f["gt/t"][()]
+    assert (duration < 60_000).any()  # some clip stopped early
+    for s in range(2):
+        events = event_t[event_offset[s] : event_offset[s + 1]] - start[s]
+        gts = gt_t[gt_offset[s] : gt_offset[s + 1]] - start[s]
+        if duration[s] < 60_000:  # stopped once it had enough events (checked every 4 sub-frames)
+            assert 1500 <= len(events)
+        assert events.max() <= duration[s] and gts.max() <= duration[s] < gts.max() + 1000  # GT to the end

@@ -155,16 +155,23 @@ def test_generator_applies_variety_per_sequence_and_ideal_turns_it_off(tmp_path)
     assert len(set(np.unique(labels)) & {1, 2}) >= 1
 
 
-def test_quick_size_turns_the_variety_off_unless_asked() -> None:
+def test_quick_size_has_the_variety_with_its_own_overrides() -> None:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
     from ev2hands.paths import CONF_DIR
-    from ev2hands.synth.dataset.dataset import variety_enabled
+    from ev2hands.synth.dataset.dataset import plan_dataset, variety_config, variety_enabled
 
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         quick = OmegaConf.to_container(compose("generate", overrides=["size=quick"]))
-        forced = OmegaConf.to_container(compose("generate", overrides=["size=quick", "variety.enabled=true"]))
+        off = OmegaConf.to_container(compose("generate", overrides=["size=quick", "variety.enabled=false"]))
         paper = OmegaConf.to_container(compose("generate", overrides=["size=paper"]))
-    assert not variety_enabled(quick)
-    assert variety_enabled(forced) and variety_enabled(paper)
+    assert variety_enabled(quick) and variety_enabled(paper) and not variety_enabled(off)
+    v = variety_config(quick)
+    assert v["slow_probability"] == 0 and v["pause_probability"] == 0 and v["prior_probability"] == 1
+    assert v["prior"]["speed"] == [1.0, 2.0] and v["prior"]["pca_std"] == quick["variety"]["prior"]["pca_std"]
+    assert v["hand_free_probability"] > 0 and v["single_hand_probability"] > 0  # presence sees "no hand"
+    paper_variety = variety_config(paper)
+    assert paper_variety["hand_free_probability"] > 0 and paper_variety["prior_probability"] > 0
+    train = [q for s in plan_dataset(quick) if s.split == "train" for q in s.sequences]
+    assert train and all(q.min_events == 2048 for q in train)

@@ -74,6 +74,7 @@ class SequenceSpec:
     duration_s: float
     seed_key: tuple[int, int, int]
     source_index: int = -1
+    min_events: int = 0
 
     def seed_sequences(self) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
         """(motion, scene+simulator) seed sequences."""
@@ -167,6 +168,9 @@ def plan_dataset(cfg: dict[str, Any]) -> list[ShardSpec]:
             num_subjects = max(1, int(spec.get("num_subjects", 1)))
             subjects = [s.id for s in make_subjects(split, num_subjects, seed=seed)]
         offset = int(spec.get("action_offset", 0))
+        min_events = int(spec.get("min_events", 0) or 0)
+        if min_events < 0:
+            raise ValueError(f"size.splits.{split}.min_events must be >= 0, got {min_events}")
         for first in range(0, count, per_shard):
             index = len(shards)
             seqs = []
@@ -181,6 +185,7 @@ def plan_dataset(cfg: dict[str, Any]) -> list[ShardSpec]:
                         duration_s=duration,
                         seed_key=(seed, index, j),
                         source_index=i if interhand else -1,
+                        min_events=min_events,
                     )
                 )
             shards.append(ShardSpec(index, f"{split}-{first // per_shard:05d}.h5", split, tuple(seqs)))
@@ -485,13 +490,16 @@ def generate_shard(
                 gt_rate_hz=float(cfg.get("gt_rate_hz", 1000)),
                 stats=stats,
                 progress=progress,
+                gt_at_once=bool(seq.min_events),
+                stop_after_events=seq.min_events,
             ):
                 writer.add_events(chunk.events)
                 if chunk.gt_t.size:
                     writer.add_gt(chunk.gt_t, chunk.gt)
-            writer.end_sequence()
+            end_us = int(stats.get("end_us", motion.duration_us))
+            writer.end_sequence(duration_us=end_us)
             stats_all.append(stats)
-            shortfall = round(seq.duration_s * 1e6) - int(motion.duration_us)
+            shortfall = round(seq.duration_s * 1e6) - end_us
             if progress is not None and shortfall > 0:
                 progress(shortfall)  # a capture shorter than planned: keep the bar's total honest
         record = writer.finish(

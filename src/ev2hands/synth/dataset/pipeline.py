@@ -39,6 +39,9 @@ __all__ = [
     "simulate_sequence",
 ]
 
+#: Sub-frames rendered between two event-count checks of ``stop_after_events``.
+STOP_BATCH = 4
+
 GT_KEYS = ("joints", "present", "global_orient", "hand_pose", "betas", "transl")
 
 
@@ -225,13 +228,18 @@ def iter_sequence(
     time_scale: float | None = None,
     stats: dict[str, Any] | None = None,
     progress: Callable[[int], None] | None = None,
+    gt_at_once: bool = False,
+    stop_after_events: int = 0,
 ) -> Iterator[SequenceChunk]:
     """Stream one sequence as :class:`SequenceChunk` s (times local to the sequence, starting at 0).
 
     ``subject`` needs ``skin_albedo`` (3,) linear RGB. ``seed`` (int or SeedSequence) seeds every random
     draw of the scene and the simulator noise. ``time_scale`` (if given) replays the motion that many times
     slower (``1/33.3`` = official Ev2Hands-S compression). ``stats`` (a dict) is filled while streaming;
-    ``progress(delta_us)`` is called after every chunk.
+    ``progress(delta_us)`` is called after every chunk. ``gt_at_once``: the GT of the whole sequence is
+    computed in one hand-model pass before the first chunk. ``stop_after_events`` (> 0): the sequence ends
+    early, at the last sub-frame of the first batch of :data:`STOP_BATCH` sub-frames that brings it to that
+    many events (``stats["end_us"]``: where it ended; the GT then includes that time).
     """
     from ev2hands.synth.render.color import bayer_mosaic_rggb, log_intensity
     from ev2hands.synth.sensor.esim import EventSimulator
@@ -264,6 +272,7 @@ def iter_sequence(
         num_distractors=len(scene.distractors),
     )
     gt_all = motion.timestamps(gt_rate_hz)
+    gt_whole = _gt_fields(models, motion, gt_all) if gt_at_once and gt_all.size else None
     bounds = np.unique(np.append(np.arange(0, duration, sampling_cfg.chunk_us, dtype=np.int64), duration))
 
     def to_log(rgb: np.ndarray) -> np.ndarray:
@@ -289,8 +298,12 @@ def iter_sequence(
             stats["max_disp_px"] = max(stats["max_disp_px"], float(res.max_disp_px.max()))
         times = res.t_us if not started else res.t_us[1:]
         chunks: list[np.ndarray] = []
-        for start in range(0, len(times), sampling_cfg.esim_batch):
-            batch_t = times[start : start + sampling_cfg.esim_batch]
+        batch_size = sampling_cfg.esim_batch
+        if stop_after_events:
+            batch_size = min(batch_size, STOP_BATCH)
+        stop_at: int | None = None
+        for start in range(0, len(times), batch_size):
+            batch_t = times[start : start + batch_size]
             t1 = time.perf_counter()
             logs, labels = [], []
             for t in batch_t.tolist():
@@ -307,15 +320,32 @@ def iter_sequence(
             if len(batch_t):
                 chunks.append(sim.step_many(np.stack(logs), batch_t, np.stack(labels)))
             stats["esim_s"] += time.perf_counter() - t2
+            if (
+                stop_after_events
+                and len(batch_t)
+                and stats["num_events"] + sum(c.size for c in chunks) >= stop_after_events
+            ):
+                stop_at = start + batch_size
+                break
+        if stop_at is not None:
+            times = times[:stop_at]
+            b = int(times[-1])
         stats["num_subframes"] += len(times)
         events = np.concatenate(chunks) if chunks else _empty_events()
         stats["num_events"] += int(events.size)
-        last = b == duration
-        gt_t = gt_all[(gt_all >= a) & ((gt_all < b) | (last & (gt_all <= b)))]
-        gt = _gt_fields(models, motion, gt_t) if gt_t.size else {}
+        last = b == duration or stop_at is not None
+        keep = (gt_all >= a) & ((gt_all < b) | (last & (gt_all <= b)))
+        gt_t = gt_all[keep]
+        if gt_whole is not None:
+            gt = {k: v[keep] for k, v in gt_whole.items()} if gt_t.size else {}
+        else:
+            gt = _gt_fields(models, motion, gt_t) if gt_t.size else {}
+        stats["end_us"] = b
         if progress is not None:
             progress(b - a)
         yield SequenceChunk(events=events, gt_t=gt_t, gt=gt, subframe_t=times)
+        if stop_at is not None:
+            return
 
 
 def _empty_events() -> np.ndarray:

@@ -215,6 +215,10 @@ class ShardWriter:
         self._sensor: list[dict[str, Any]] = []
         self._pending: dict[str, list[np.ndarray]] = {}
         self._rows: dict[str, int] = {}
+        self._queued: dict[str, int] = {}
+        self._datasets = {
+            name: f[name] for group in ("events", "gt") for name in (f"{group}/{k}" for k in f[group])
+        }
 
     # -- appending ---------------------------------------------------------------------------------------
     def _append(self, ds: h5py.Dataset, values: np.ndarray) -> None:
@@ -224,11 +228,10 @@ class ShardWriter:
         if n == 0:
             return
         name = ds.name
-        pending = self._pending.setdefault(name, [])
-        pending.append(np.array(values, copy=True))
+        self._pending.setdefault(name, []).append(np.array(values, copy=True))
+        self._queued[name] = self._queued.get(name, 0) + n
         self._rows[name] = self._rows.get(name, 0) + n
-        chunk_rows = ds.chunks[0]
-        if sum(len(v) for v in pending) >= chunk_rows:
+        if self._queued[name] >= ds.chunks[0]:
             self._flush(ds, whole_chunks=True)
 
     def _flush(self, ds: h5py.Dataset, whole_chunks: bool = False) -> None:
@@ -243,6 +246,7 @@ class ShardWriter:
             ds.resize(start + count, axis=0)
             ds[start : start + count] = data[:count]
         self._pending[ds.name] = [data[count:]] if count < len(data) else []
+        self._queued[ds.name] = len(data) - count
 
     def _num_rows(self, name: str) -> int:
         """Rows appended to dataset ``name`` so far (written or queued)."""
@@ -290,7 +294,7 @@ class ShardWriter:
         if t[0] < self._last_event_t or np.any(np.diff(t) < 0):
             raise ValueError("events must be appended in non-decreasing time order")
         self._last_event_t = int(t[-1])
-        f = self._file
+        f = self._datasets
         self._append(f["events/x"], events["x"].astype(np.uint16))
         self._append(f["events/y"], events["y"].astype(np.uint16))
         self._append(f["events/t"], t)
@@ -310,7 +314,7 @@ class ShardWriter:
         if t[0] <= self._last_gt_t or np.any(np.diff(t) <= 0):
             raise ValueError("gt/t must be strictly increasing")
         self._last_gt_t = int(t[-1])
-        f = self._file
+        f = self._datasets
         self._append(f["gt/t"], t)
         for name, (dtype, trail) in GT_FIELDS.items():
             arr = np.asarray(fields[name], dtype=dtype)
@@ -323,10 +327,18 @@ class ShardWriter:
         self._append(f["gt/action"], np.full(t.size, self._seq_meta["action"][-1], dtype=np.int16))
         self._append(f["gt/sequence"], np.full(t.size, seq, dtype=np.int32))
 
-    def end_sequence(self) -> None:
-        """Close the current sequence and advance the time cursor past it (+ gap)."""
+    def end_sequence(self, duration_us: int | None = None) -> None:
+        """Close the current sequence and advance the time cursor past it (+ gap). ``duration_us``: its
+        length if it stopped before the length given to :meth:`begin_sequence` (not longer)."""
         if not self._seq_open:
             raise RuntimeError("end_sequence without begin_sequence")
+        if duration_us is not None:
+            if not 0 < int(duration_us) <= self._seq_meta["duration_us"][-1]:
+                raise ValueError(
+                    f"end_sequence: duration_us must lie in (0, {self._seq_meta['duration_us'][-1]}], "
+                    f"got {duration_us}"
+                )
+            self._seq_meta["duration_us"][-1] = int(duration_us)
         self._seq_open = False
         self._event_offsets.append(self._num_rows("/events/t"))
         self._gt_offsets.append(self._num_rows("/gt/t"))

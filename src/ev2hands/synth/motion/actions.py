@@ -182,8 +182,24 @@ def _normalize(v: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+_GEOMETRY_CACHE: dict[tuple[int, int, bytes], tuple[Any, Any, HandGeometry]] = {}
+
+
 def hand_geometry(models: Sequence[Any], betas: np.ndarray) -> HandGeometry:
-    """Measure the hand frame, wrist pivot and hand length of both models at shape ``betas (10,)``."""
+    """Measure the hand frame, wrist pivot and hand length of both models at shape ``betas (10,)``.
+
+    Remembered per (models, betas) (a subject's clips share one measurement; at most 4,096 kept)."""
+    betas = np.asarray(betas, dtype=np.float64)
+    key = (id(models[0]), id(models[1]), betas.tobytes())
+    cached = _GEOMETRY_CACHE.get(key)
+    if cached is None or cached[0] is not models[0] or cached[1] is not models[1]:  # ids can be reused
+        if len(_GEOMETRY_CACHE) >= 4096:
+            _GEOMETRY_CACHE.clear()
+        cached = _GEOMETRY_CACHE[key] = (models[0], models[1], _measure_geometry(models, betas))
+    return cached[2]
+
+
+def _measure_geometry(models: Sequence[Any], betas: np.ndarray) -> HandGeometry:
     num_pca = int(models[0].num_pca_comps) if hasattr(models[0], "num_pca_comps") else 6
     zeros3 = np.zeros((1, 2, 3))
     _, joints = hand_meshes(
