@@ -1,6 +1,7 @@
 """Benchmark of the synthetic data engine (scene renderer, ESIM inside the pipeline, end-to-end generation).
 
     .venv/bin/python benchmarks/bench_generate.py [--frames 200] [--seconds 0.25] [--skip-e2e]
+    .venv/bin/python benchmarks/bench_generate.py --poses DIR [DIR ...]   # distinct training poses, poses/s
 
 Prints a table: CPU, threads, what was timed, rates, and the ratio to the goals of issue 3
 (renderer: frames/s for two hands + forearms + background at 346×260; end-to-end: simulated seconds per wall
@@ -208,13 +209,59 @@ def paper_size_seconds() -> float:
     return float(sum(float(s["num_sequences"]) * float(s["duration_s"]) for s in splits.values()))
 
 
+def print_distinct_poses(roots: list[str]) -> None:
+    """Distinct train poses (window targets, 10/20/30 mm) of each dataset, with its generation CPU time.
+
+    The CPU time is read from ``DIR/generate.time`` if present (``/usr/bin/time -v`` output of the
+    ``python -m ev2hands.generate`` run: user + system seconds), else the shards' recorded wall seconds."""
+    from ev2hands.synth.dataset.manifest import read_shard_record
+    from ev2hands.synth.dataset.poses import distinct_pose_count
+
+    for root in roots:
+        path = Path(root)
+        cpu_s, what = _cpu_seconds(path / "generate.time"), "CPU s (user+sys)"
+        if cpu_s is None:
+            records = [read_shard_record(p) for p in sorted(path.glob("*.h5"))]
+            cpu_s, what = sum(float(r["wall_s"]) for r in records if r), "shard wall s"
+        counts = {eps: distinct_pose_count(path, "train", eps_mm=eps) for eps in (10.0, 20.0, 30.0)}
+        per_20 = counts[20.0]["total"]
+        distinct = ", ".join(f"{eps:g} mm: {c['total']}" for eps, c in counts.items())
+        print(
+            f"{root}: {cpu_s:.1f} {what}; train window targets {counts[20.0]['targets']}; "
+            f"distinct hand poses {distinct}; {per_20 / cpu_s:.2f} distinct poses (20 mm) per second, "
+            f"{60 * per_20 / cpu_s:.0f} per minute"
+        )
+
+
+def _cpu_seconds(path: Path) -> float | None:
+    if not path.is_file():
+        return None
+    values = {}
+    for line in path.read_text().splitlines():
+        key, _, value = line.strip().partition(": ")
+        values[key] = value
+    try:
+        return float(values["User time (seconds)"]) + float(values["System time (seconds)"])
+    except (KeyError, ValueError):
+        return None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--frames", type=int, default=200)
     parser.add_argument("--seconds", type=float, default=0.25, help="simulated seconds per sequence")
     parser.add_argument("--skip-e2e", action="store_true")
     parser.add_argument("--cpu-only", action="store_true", help="only the CPU-time comparison of the sensors")
+    parser.add_argument(
+        "--poses",
+        nargs="+",
+        metavar="DIR",
+        help="only count the distinct training poses of generated datasets (docs/generate.md) and poses/s",
+    )
     args = parser.parse_args()
+    if args.poses:
+        print_distinct_poses(args.poses)
+        return
     print(
         f"CPU: {cpu_model()}, cores: {os.cpu_count()}, load {load_average()}, "
         f"1 torch thread per process, python {platform.python_version()}"
