@@ -226,10 +226,10 @@ def print_distinct_poses(roots: list[str]) -> None:
         counts = {eps: distinct_pose_count(path, "train", eps_mm=eps) for eps in (10.0, 20.0, 30.0)}
         per_20 = counts[20.0]["total"]
         distinct = ", ".join(f"{eps:g} mm: {c['total']}" for eps, c in counts.items())
+        rate = f"{per_20 / cpu_s:.2f} distinct poses (20 mm) per second" if cpu_s > 0 else "no timing found"
         print(
             f"{root}: {cpu_s:.1f} {what}; train window targets {counts[20.0]['targets']}; "
-            f"distinct hand poses {distinct}; {per_20 / cpu_s:.2f} distinct poses (20 mm) per second, "
-            f"{60 * per_20 / cpu_s:.0f} per minute"
+            f"distinct hand poses {distinct}; {rate}"
         )
 
 

@@ -15,6 +15,6 @@ variety:
   prior:
     speed: [1.0, 2.0]
 splits:
-  train: {num_sequences: 768, num_subjects: 192, duration_s: 0.06, min_events: 2048}
+  train: {num_sequences: 1152, num_subjects: 192, duration_s: 0.06, min_events: 2048}
   val: {num_sequences: 32, num_subjects: 8, duration_s: 0.03, action_offset: 3}
   test: {num_sequences: 64, num_subjects: 16, duration_s: 0.03, action_offset: 0}
