@@ -1,9 +1,12 @@
 # CPU demo size (make demo): many very short clips, each a new pose drawn from the continuous pose prior
 # around the action library (synth/motion/prior.py), with the scene variety of real recordings on (single
-# hands, hand-free clips, views, distances; no slow motion or pauses: a 10 ms clip would stand still).
-# A 10 ms clip (1-2 count windows of 2,048 events) costs about as much CPU as its fixed set-up, so the number
-# of clips, not their length, buys poses. Measured against the previous quick size (256 x 30 ms, variety off),
-# same machine, back to back (docs/benchmarks.md, "Distinct poses per CPU minute").
+# hands, hand-free clips so that presence learns "no hand", forearms, views, distances; no slow motion or
+# pauses: a 12 ms clip would stand still). A training clip stops as soon as it holds one 2,048-event window
+# (min_events; median 11.6 ms), so the CPU time buys poses, not more windows of one pose.
+# Measured side by side with the previous quick size (256 x 30 ms, variety off; docs/benchmarks.md, "Distinct
+# poses per CPU minute"): a clip costs 0.54x an old one and holds 1.67 distinct hand poses (20 mm) against
+# 0.7: projected 10.8x the distinct poses (178 -> ~1,930 at 20 mm; 4.5x at 10 mm) for ~1.96x the time.
+# The quickstart trains on this mix: no training run compared it with a narrower one yet (issue 16, §5).
 # Narrower mixes: size.variety.view_probability=0 size.variety.hand_free_probability=0 ... or
 # variety.enabled=false (which also turns the pose prior off: the 8 actions only).
 name: quick
