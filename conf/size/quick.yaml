@@ -10,7 +10,7 @@
 # Narrower mixes: size.variety.view_probability=0 size.variety.hand_free_probability=0 ... or
 # variety.enabled=false (which also turns the pose prior off: the 8 actions only).
 name: quick
-sequences_per_shard: 128
+sequences_per_shard: 288   # 6 shards (4 train, val, test): make demo runs shard=range(0,6)
 variety:
   slow_probability: 0.0
   pause_probability: 0.0
