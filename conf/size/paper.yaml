@@ -2,6 +2,8 @@
 # Projected wall time on 2 cores ≈ 0.6–0.7 h (docs/benchmarks.md). Run it sharded:
 #   python -m ev2hands.generate -m size=paper 'shard=range(0,25)' hydra/launcher=joblib output_dir=DIR
 #   python -m ev2hands.generate size=paper stage=manifest output_dir=DIR
+# Scene variety on (conf/generate.yaml `variety`): hand-free (10 %) and single-hand (15 %) sequences, forearms,
+# views and distances, and 75 % of the actions re-posed by the continuous pose prior.
 name: paper
 sequences_per_shard: 8
 splits:
