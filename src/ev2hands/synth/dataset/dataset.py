@@ -74,6 +74,7 @@ class SequenceSpec:
     duration_s: float
     seed_key: tuple[int, int, int]
     source_index: int = -1
+    min_events: int = 0
 
     def seed_sequences(self) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
         """(motion, scene+simulator) seed sequences."""
@@ -142,7 +143,7 @@ def plan_dataset(cfg: dict[str, Any]) -> list[ShardSpec]:
     if cfg.get("variety"):
         from ev2hands.synth.motion.variety import draw_variety
 
-        draw_variety(cfg["variety"], 0)  # checks keys and ranges
+        draw_variety(variety_config(cfg), 0)  # checks keys and ranges
     size = cfg["size"]
     seed = int(cfg["seed"])
     actions = _actions(cfg)
@@ -167,6 +168,9 @@ def plan_dataset(cfg: dict[str, Any]) -> list[ShardSpec]:
             num_subjects = max(1, int(spec.get("num_subjects", 1)))
             subjects = [s.id for s in make_subjects(split, num_subjects, seed=seed)]
         offset = int(spec.get("action_offset", 0))
+        min_events = int(spec.get("min_events", 0) or 0)
+        if min_events < 0:
+            raise ValueError(f"size.splits.{split}.min_events must be >= 0, got {min_events}")
         for first in range(0, count, per_shard):
             index = len(shards)
             seqs = []
@@ -181,6 +185,7 @@ def plan_dataset(cfg: dict[str, Any]) -> list[ShardSpec]:
                         duration_s=duration,
                         seed_key=(seed, index, j),
                         source_index=i if interhand else -1,
+                        min_events=min_events,
                     )
                 )
             shards.append(ShardSpec(index, f"{split}-{first // per_shard:05d}.h5", split, tuple(seqs)))
@@ -286,6 +291,14 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
 
     subject = make_subject(seq.subject_id, seed=int(cfg["seed"]))
     params = dict((cfg.get("motion", {}).get("params") or {}).get(seq.action) or {})
+    varied = variety_enabled(cfg)
+    variety = variety_config(cfg)
+    prior = None
+    if varied:
+        from ev2hands.synth.motion.variety import draw_variety
+
+        if draw_variety(variety, seq.variety_seed_sequence())["prior"]:
+            prior = dict(variety.get("prior") or {})
     motion = make_action(
         seq.action,
         seq.duration_s / time_scale,
@@ -294,28 +307,45 @@ def build_motion(cfg: dict[str, Any], seq: SequenceSpec, models: Any) -> Any:
         models=models,
         num_pca_comps=num_pca,
         time_scale=time_scale,
+        prior=prior,
         **params,
     )
-    if variety_enabled(cfg):
+    if varied:
         from ev2hands.synth.motion.variety import apply_variety
 
-        motion = apply_variety(motion, cfg["variety"], seq.variety_seed_sequence(), models)
+        motion = apply_variety(motion, variety, seq.variety_seed_sequence(), models)
     return motion
 
 
 def variety_enabled(cfg: dict[str, Any]) -> bool:
     """Whether procedural sequences get the scene variety of ``cfg.variety``. ``enabled: null`` = the size's
-    ``variety`` (the ``quick`` demo size: off), else auto: on, except with ``sensor=ideal``, which reproduces
-    the generator's earlier output."""
+    ``variety`` (``true``/``false``, or a mapping = on with those keys overriding ``cfg.variety``), else auto:
+    on, except with ``sensor=ideal``, which reproduces the generator's earlier output."""
     variety = cfg.get("variety")
     if not variety:
         return False
     enabled = variety.get("enabled")
     if enabled is None:
         enabled = (cfg.get("size") or {}).get("variety")
+        if isinstance(enabled, dict):
+            enabled = True
     if enabled is None:
         return (cfg.get("sensor") or {}).get("name", "ideal") != "ideal"
     return bool(enabled)
+
+
+def variety_config(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The ``variety`` settings in force: ``cfg.variety`` with the size's ``variety`` mapping (if it is one)
+    merged over it (``prior`` merged key by key)."""
+    variety = dict(cfg.get("variety") or {})
+    size_variety = (cfg.get("size") or {}).get("variety")
+    if isinstance(size_variety, dict):
+        for key, value in size_variety.items():
+            if key == "prior" and isinstance(value, dict):
+                variety["prior"] = {**dict(variety.get("prior") or {}), **value}
+            else:
+                variety[key] = value
+    return variety
 
 
 def _truncated(motion: Any, duration_s: float) -> Any:
@@ -460,13 +490,16 @@ def generate_shard(
                 gt_rate_hz=float(cfg.get("gt_rate_hz", 1000)),
                 stats=stats,
                 progress=progress,
+                gt_at_once=bool(seq.min_events),
+                stop_after_events=seq.min_events,
             ):
                 writer.add_events(chunk.events)
                 if chunk.gt_t.size:
                     writer.add_gt(chunk.gt_t, chunk.gt)
-            writer.end_sequence()
+            end_us = int(stats.get("end_us", motion.duration_us))
+            writer.end_sequence(duration_us=end_us)
             stats_all.append(stats)
-            shortfall = round(seq.duration_s * 1e6) - int(motion.duration_us)
+            shortfall = round(seq.duration_s * 1e6) - end_us
             if progress is not None and shortfall > 0:
                 progress(shortfall)  # a capture shorter than planned: keep the bar's total honest
         record = writer.finish(
