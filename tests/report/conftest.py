@@ -83,3 +83,66 @@ def built(tmp_path_factory):
     from ev2hands.report import build_report
 
     return build_report(make_sweep(tmp_path_factory.mktemp("sweep")))
+
+
+# A multi-seed study sweep: 2 presets x 3 seeds with known test metrics (r_auc, rr_auc, mpjpe_mm,
+# coll_pct, seg_miou per seed).
+STUDY = {
+    "ablation_seg": (
+        _switches("ec", "feature_wise", "supervised", "disabled", "none"),
+        {
+            "r_auc": (0.70, 0.71, 0.72),
+            "rr_auc": (0.51, 0.53, 0.55),
+            "mpjpe_mm": (30.5, 31.5, 29.5),
+            "coll_pct": (6.0, 6.2, 6.4),
+            "seg_miou": (0.40, 0.42, 0.41),
+        },
+    ),
+    "ablation_ial": (
+        _switches("ec", "feature_wise", "supervised", "enabled", "none"),
+        {
+            "r_auc": (0.60, 0.62, 0.64),
+            "rr_auc": (0.50, 0.52, 0.54),
+            "mpjpe_mm": (30.0, 31.0, 32.0),
+            "coll_pct": (2.0, 2.5, 3.0),
+            "seg_miou": (0.40, 0.41, 0.42),
+        },
+    ),
+}
+
+
+def write_study_run(
+    run_dir: Path, name: str, switches: dict, seed: int, metrics: dict, extra_overrides=()
+) -> None:
+    """One run directory as training/run.py writes it (run_info.json, metrics.json, .hydra/, csv/,
+    test_predictions.npz); the predictions' error grows with the run's MPJPE."""
+    (run_dir / ".hydra").mkdir(parents=True)
+    overrides = [f"+experiment={name}", f"seed={seed}", "scale=cpu_study", *extra_overrides]
+    (run_dir / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
+    (run_dir / ".hydra" / "config.yaml").write_text(f"name: {name}\nseed: {seed}\n")
+    info = {
+        "name": name,
+        "switches": switches,
+        "seed": seed,
+        "data": {"target": "ev2hands.data.SyntheticEventsDataModule", "root": "data/synthetic/quick"},
+    }
+    (run_dir / "run_info.json").write_text(json.dumps(info))
+    values = {f"test/{k}": v for k, v in metrics.items()}
+    values["test/num_windows"] = 60.0
+    (run_dir / "metrics.json").write_text(json.dumps(values))
+    (run_dir / "csv").mkdir()
+    (run_dir / "csv" / "metrics.csv").write_text("step,train/loss\n0,2.0\n10,1.0\n")
+    np.savez(run_dir / "test_predictions.npz", **predictions(seed, metrics["mpjpe_mm"] / 2))
+
+
+def make_study_sweep(base: Path, seeds=(0, 1, 2), values=STUDY) -> Path:
+    """The sweep ``-m '+experiment=ablation_seg,ablation_ial' seed=...`` (jobs numbered preset-major)."""
+    root = base / "study"
+    num = 0
+    for name, (switches, metrics) in values.items():
+        for i, seed in enumerate(seeds):
+            run_metrics = {k: v[i] for k, v in metrics.items()}
+            write_study_run(root / f"{num}_{name}", name, switches, seed, run_metrics)
+            num += 1
+    (root / "multirun.yaml").write_text("hydra: {}\n")
+    return root

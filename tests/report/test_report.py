@@ -32,7 +32,7 @@ def test_find_runs_in_sweep_order(sweep) -> None:
 
 def test_ablation_table_numbers_and_paper_figures(built) -> None:
     out = built
-    rows = {r["run"]: r for r in _csv(out.files["ablation.csv"])}
+    rows = {r["run"]: r for r in _csv(out.files["runs.csv"])}
     ec, seg, ft = rows["ablation_ec"], rows["ablation_seg"], rows["finetune_real"]
     # ours from metrics.json
     assert float(ec["r_auc"]) == 0.5 and float(ec["rr_auc"]) == 0.4 and float(ec["coll_pct"]) == 9.0
@@ -59,6 +59,13 @@ def test_ablation_table_numbers_and_paper_figures(built) -> None:
         pck_auc(p["pred_joints"], p["gt_joints"], "right_relative"), abs=1e-9
     )
     assert seg["coll_pct"] == ""
+    # one seed per preset: ablation.csv keeps one row per run, n = 1, no spread (empty std / ci95)
+    summary = {r["experiment"]: r for r in _csv(out.files["ablation.csv"])}
+    assert sorted(summary) == ["ablation_ec", "ablation_seg", "finetune_real"]
+    assert {r["n"] for r in summary.values()} == {"1"}
+    assert float(summary["ablation_ec"]["r_auc_mean"]) == 0.5 and summary["ablation_ec"]["r_auc_std"] == ""
+    assert float(summary["ablation_seg"]["r_auc_mean"]) == pytest.approx(float(seg["r_auc"]), abs=1e-12)
+    assert summary["finetune_real"]["paper_table"] == "Table 4" and summary["ablation_ec"]["r_auc_ci95"] == ""
 
 
 def test_per_action_table_matches_the_metrics(built) -> None:
@@ -96,7 +103,7 @@ def test_images_are_non_empty_and_the_html_is_self_contained(built) -> None:
     assert 'src="' not in page.replace('src="data:image/png;base64,', "")
     assert "ablation_ec" in page and "Event Cloud (EC)" in page
     md = out.files["report.md"].read_text()
-    assert "| run | paper row | R-AUC" in md and "Event Cloud (EC)" in md and "0.66" in md
+    assert "| run | seed | paper row | R-AUC" in md and "Event Cloud (EC)" in md and "0.66" in md
     assert sorted(p.name for p in out.out_dir.iterdir()) == sorted(out.files)
 
 

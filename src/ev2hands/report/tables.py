@@ -11,10 +11,17 @@ import numpy as np
 from .paper import ACTION_LABELS, PAPER_TABLE1, paper_row
 from .runs import Run
 
-__all__ = ["ABLATION_COLUMNS", "ablation_table", "format_value", "pck_curves", "per_action_table"]
+__all__ = [
+    "ABLATION_COLUMNS",
+    "ablation_table",
+    "format_value",
+    "mean_pck_curves",
+    "pck_curves",
+    "per_action_table",
+]
 
 ABLATION_COLUMNS = (
-    "run", "dataset", "paper_table", "paper_row", "r_auc", "rr_auc", "coll_pct",
+    "run", "seed", "dataset", "paper_table", "paper_row", "r_auc", "rr_auc", "coll_pct",
     "paper_r_auc", "paper_rr_auc", "paper_coll_pct", "mpjpe_mm", "seg_miou", "num_windows", "switches",
 )  # fmt: skip
 
@@ -45,6 +52,7 @@ def ablation_table(runs: Sequence[Run]) -> list[dict[str, Any]]:
         rows.append(
             {
                 "run": run.name,
+                "seed": "" if run.info.get("seed") is None else str(run.info.get("seed")),
                 "dataset": run.dataset,
                 "paper_table": paper[0] if paper else "",
                 "paper_row": paper[1] if paper else "",
@@ -112,6 +120,23 @@ def pck_curves(runs: Sequence[Run], mode: str, max_mm: int = 100) -> list[tuple[
         out.append(
             (run.name, pck_curve(pred["pred_joints"], pred["gt_joints"], mode, max_mm, pred.get("present")))
         )
+    return out
+
+
+def mean_pck_curves(
+    groups: Sequence[Any], mode: str, max_mm: int = 100
+) -> list[tuple[str, np.ndarray, np.ndarray, int]]:
+    """Per experiment (:class:`~.aggregate.Experiment`) with test predictions: ``(label, mean PCK curve,
+    standard deviation over its runs (zeros for one run), number of runs)``; the mean curve's AUC is the
+    mean of the runs' AUCs."""
+    out = []
+    for g in groups:
+        curves = [c for _, c in pck_curves(g.runs, mode, max_mm)]
+        if not curves:
+            continue
+        stack = np.stack(curves)
+        std = stack.std(axis=0, ddof=1) if len(curves) > 1 else np.zeros(stack.shape[1])
+        out.append((g.label, stack.mean(axis=0), std, len(curves)))
     return out
 
 
