@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 
 import numpy as np
@@ -150,3 +151,18 @@ def test_seed_stats_and_welch_edge_cases() -> None:
     assert all(math.isnan(x) for x in seed_stats([])[:3])
     assert math.isnan(welch_test([1.0], [2.0, 3.0])["p"])
     assert welch_test([1.0, 1.0], [2.0, 2.0])["p"] == 0.0 and welch_test([1.0, 1.0], [1.0, 1.0])["p"] == 1.0
+
+
+def test_a_run_without_test_metrics_is_left_out_of_its_experiment(tmp_path) -> None:
+    root = make_study_sweep(tmp_path)
+    crashed = root / "6_ablation_seg"
+    crashed.mkdir()
+    info = {"name": "ablation_seg", "switches": STUDY["ablation_seg"][0], "seed": 3}
+    (crashed / "run_info.json").write_text(json.dumps(info))
+    out = build_report(root)
+    rows = {r["experiment"]: r for r in _csv(out.files["ablation.csv"])}
+    assert rows["ablation_seg"]["n"] == "3" and rows["ablation_seg"]["seeds"] == "0 1 2"
+    assert float(rows["ablation_seg"]["r_auc_std"]) == pytest.approx(0.01)
+    md = out.files["report.md"].read_text()
+    assert "7 run(s) in 2 experiment(s), 1 without test metrics" in md
+    assert f"{crashed} (synthetic): no test metrics" in md

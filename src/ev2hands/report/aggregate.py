@@ -118,12 +118,16 @@ def _grouping_overrides(run: Run) -> frozenset[str]:
 
 def group_runs(runs: Sequence[Run], rows: Sequence[dict[str, Any]]) -> list[Experiment]:
     """Group ``runs`` (with their per-run ``rows`` from :func:`~.tables.ablation_table`) by experiment, in
-    the order each experiment first appears. The label is the run name, followed by the overrides that set
-    it apart when some overrides differ across the sweep."""
-    overrides = [_grouping_overrides(r) for r in runs]
+    the order each experiment first appears; runs without any test metric (not tested, or crashed) are left
+    out. The label is the run name, followed by the overrides that set it apart when some overrides differ
+    across the sweep."""
+    tested = [
+        (run, row) for run, row in zip(runs, rows) if any(math.isfinite(float(row[m])) for m in METRICS)
+    ]
+    overrides = [_grouping_overrides(run) for run, _ in tested]
     common = frozenset.intersection(*overrides) if overrides else frozenset()
     groups: dict[tuple[Any, ...], Experiment] = {}
-    for run, row, ov in zip(runs, rows, overrides):
+    for (run, row), ov in zip(tested, overrides):
         extra = sorted(ov - common)
         key = (run.name, run.dataset, tuple(sorted(run.switches.items())), tuple(extra))
         if key not in groups:
@@ -226,6 +230,7 @@ def summary_table(groups: Sequence[Experiment]) -> list[dict[str, Any]]:
     full = _row_of(rows, FULL_MODEL_ROW, _PRESET_OF_ROW[FULL_MODEL_ROW])
     for row in rows:
         row["differs_from_full"] = ""
+        row["_reference"] = row is full
         if full is None or row is full or row["dataset"] != "synthetic":
             continue
         hits = [

@@ -116,7 +116,7 @@ def _summary_cells(rows: list[dict[str, Any]]) -> tuple[list[str], list[list[str
     header += ["paper R-AUC", "paper RR-AUC", "paper Coll%"]
     cells = []
     for r in rows:
-        ref = " (ref.)" if r["paper_row"] == FULL_MODEL_ROW and not r["differs_from_full"] else ""
+        ref = " (ref.)" if r.get("_reference") else ""
         cells.append(
             [r["experiment"], str(r["n"]), r["paper_row"] + ref, *(_mean_ci(r, m) for m in METRICS)]
             + [format_value(r[k], 2) for k in ("paper_r_auc", "paper_rr_auc", "paper_coll_pct")]
@@ -260,11 +260,18 @@ def build_report(
         "by the run's switches; Table 1 is the paper's Ev2Hands row on Ev2Hands-R (our per-action rows use "
         "each run's own test set, synthetic actions for synthetic runs)."
     )
-    runs_md = "\n".join(f"* `{r.name}` — {r.path} ({r.dataset})" for r in out.runs)
+    grouped = {id(run) for row in out.summary for run in row["_group"].runs}
+    untested = [r for r in out.runs if id(r) not in grouped]
+
+    def run_line(r: Run) -> str:
+        return f"* `{r.name}` — {r.path} ({r.dataset}){'' if id(r) in grouped else ': no test metrics'}"
+
+    runs_md = "\n".join(run_line(r) for r in out.runs)
     md = [
         f"# Experiment report: {path.name}",
         "",
-        f"{len(out.runs)} run(s) in {len(out.summary)} experiment(s):",
+        f"{len(out.runs)} run(s) in {len(out.summary)} experiment(s)"
+        + (f", {len(untested)} without test metrics (left out of the experiments):" if untested else ":"),
         "",
         runs_md,
         "",
@@ -313,7 +320,8 @@ def build_report(
         return _html_table(header, cells) if cells else f"<p>{html.escape(empty)}</p>"
 
     runs_html = "".join(
-        f"<li><code>{html.escape(r.name)}</code> — {html.escape(str(r.path))} ({r.dataset})</li>"
+        f"<li><code>{html.escape(r.name)}</code> — {html.escape(str(r.path))} ({r.dataset})"
+        f"{'' if id(r) in grouped else ': no test metrics'}</li>"
         for r in out.runs
     )
     page = f"""<!DOCTYPE html>
