@@ -166,3 +166,17 @@ def test_a_run_without_test_metrics_is_left_out_of_its_experiment(tmp_path) -> N
     md = out.files["report.md"].read_text()
     assert "7 run(s) in 2 experiment(s), 1 without test metrics" in md
     assert f"{crashed} (synthetic): no test metrics" in md
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [("{a: 1}\n", "a list of override strings"), ("- [nested]\n", "a list of override strings"),
+     ("- a: [\n", "not readable YAML"), ("[" * 5000 + "]" * 5000, "not readable YAML")],
+)  # fmt: skip
+def test_a_bad_overrides_file_is_named(tmp_path, text, match) -> None:
+    root = make_study_sweep(tmp_path, seeds=(0,))
+    bad = root / "0_ablation_seg" / ".hydra" / "overrides.yaml"
+    bad.write_text(text)
+    with pytest.raises(ValueError, match=match) as info:
+        build_report(root)
+    assert str(bad) in str(info.value)

@@ -50,6 +50,8 @@ IGNORED_OVERRIDES = frozenset(
     {"seed", "experiment", "trainer", "logger", "callbacks", "data.root", "data.num_workers",
      "trainer.enable_progress_bar", "trainer.max_time"}
 )  # fmt: skip
+#: The largest ``.hydra/overrides.yaml`` read (bytes).
+MAX_OVERRIDES_BYTES = 1 << 20
 #: The paper's Table 3 claims: (claim, better row, worse row, metrics), rows by Table 3 label.
 CLAIMS: tuple[tuple[str, str, str, tuple[str, ...]], ...] = (
     ("EC > raw", "Event Cloud (EC)", "Raw events", ("r_auc", "rr_auc")),
@@ -89,15 +91,18 @@ class Experiment:
 
 
 def _task_overrides(run: Run) -> list[str]:
-    """``.hydra/overrides.yaml`` (Hydra's command-line overrides) as strings; [] when absent."""
+    """``.hydra/overrides.yaml`` (Hydra's command-line overrides) as strings; [] when absent. Safe YAML
+    of at most :data:`MAX_OVERRIDES_BYTES`, a list of strings, else ``ValueError`` naming the file."""
     path = Path(run.path) / ".hydra" / "overrides.yaml"
     if not path.is_file():
         return []
     import yaml
 
     try:
+        if path.stat().st_size > MAX_OVERRIDES_BYTES:
+            raise ValueError(f"larger than {MAX_OVERRIDES_BYTES} bytes")
         data = yaml.safe_load(path.read_text())
-    except (OSError, ValueError, yaml.YAMLError) as err:
+    except (OSError, ValueError, RecursionError, yaml.YAMLError) as err:
         raise ValueError(f"{path}: not readable YAML ({err})") from err
     if data is None:
         return []
