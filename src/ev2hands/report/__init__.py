@@ -1,4 +1,5 @@
-"""Experiment report: run discovery, paper-form tables, PCK and training curves (docs/report.md)."""
+"""Experiment report: run discovery, paper-form tables, seeds aggregated per experiment with Welch tests,
+PCK and training curves (docs/report.md)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,13 @@ _EXPORTS = {
     "ablation_table": "tables",
     "per_action_table": "tables",
     "pck_curves": "tables",
+    "mean_pck_curves": "tables",
+    "Experiment": "aggregate",
+    "group_runs": "aggregate",
+    "seed_stats": "aggregate",
+    "welch_test": "aggregate",
+    "summary_table": "aggregate",
+    "claim_table": "aggregate",
     "build_report": "build",
     "report_data": "build",
     "ReportOutputs": "build",
