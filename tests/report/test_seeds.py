@@ -180,3 +180,14 @@ def test_a_bad_overrides_file_is_named(tmp_path, text, match) -> None:
     with pytest.raises(ValueError, match=match) as info:
         build_report(root)
     assert str(bad) in str(info.value)
+
+
+def test_a_metric_missing_in_a_row_is_not_measured(tmp_path) -> None:
+    values = {name: (sw, dict(m)) for name, (sw, m) in STUDY.items()}
+    values["ablation_seg"][1]["coll_pct"] = (None, None, None)
+    data = report_data(make_study_sweep(tmp_path, values=values))
+    claim = next(r for r in data["claims"] if r["comparison"] == "IAL lowers Coll%")
+    assert claim["verdict"] == "n/a (not measured)" and not claim["exceeds_spread"]
+    seg = data["summary"][0]
+    assert seg["experiment"] == "ablation_seg" and math.isnan(seg["coll_pct_mean"])
+    assert seg["differs_from_full"] == "r_auc"

@@ -253,7 +253,9 @@ def _comparison(name: str, metric: str, a: dict[str, Any], b: dict[str, Any], cl
     higher = HIGHER_IS_BETTER[metric]
     better, worse = (a, b) if (test["diff"] > 0) == higher else (b, a)
     exceeds = test["p"] < SIGNIFICANCE_LEVEL
-    if math.isnan(test["p"]):
+    if math.isnan(test["diff"]):
+        verdict = "n/a (not measured)"
+    elif math.isnan(test["p"]):
         verdict = "n/a (fewer than 2 seeds)"
     elif not exceeds:
         verdict = "within the seed spread"
@@ -282,7 +284,7 @@ def claim_table(summary: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """The paper's claims (:data:`CLAIMS`) tested on the study's rows: per claim and metric the Welch test
     of "better row − worse row" and a verdict: ``holds`` / ``reversed`` (the difference exceeds the seed
     spread, in the claimed / the other direction), ``within the seed spread``, ``n/a (fewer than 2
-    seeds)`` or ``n/a (row missing: ...)``."""
+    seeds)``, ``n/a (not measured)`` (the metric is missing in a row) or ``n/a (row missing: ...)``."""
     out = []
     for name, better_row, worse_row, metrics in CLAIMS:
         a = _row_of(summary, better_row, _PRESET_OF_ROW[better_row])
