@@ -11,8 +11,8 @@
 # ial) and the name, so every key here holds for every row: this group is applied before `+experiment=`,
 # and a preset that set one of these keys would win over it (check with --cfg job).
 # Timing: two runs side by side on one thread each (hydra/launcher=joblib, n_jobs=2, OMP_NUM_THREADS=1)
-# get each run 16 minutes of wall time for 8 minutes of the 2 cores; max_time is the guard for that
-# (one run at a time on 2 threads: add trainer.max_time=00:00:08:00).
+# do more work per hour than one run on 2 threads (docs/results_cpu.md); each run gets ~16 minutes of wall
+# time for 8 minutes of the 2 cores, and max_time guards that. One at a time the same runs take longer in all.
 data:
   root: ${paths.data_dir}/synthetic/quick
   batch_size: 16
