@@ -12,6 +12,7 @@ defaults:
   - augment: none
   - model: small
   - attention: feature_wise
+  - rotation: axis_angle
   - seg: supervised
   - ial: enabled
   - loss: synthetic

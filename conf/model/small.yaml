@@ -4,9 +4,10 @@ net:
   size: small
   in_channels: ${representation.channels}
   attention: ${attention.name}
-  rotation: axis_angle      # axis_angle | rot6d (continuous 6D rotation output)
+  rotation: ${rotation.name}  # conf/rotation: axis_angle (paper) | rot6d (continuous 6D rotation output)
   num_pca_comps: 6
   presence: true
+  hand_model_path: null     # MANO_*.pkl folder | standin | null (EV2HANDS_MANO_DIR or the stand-in); the dataset's
 optimizer:
   name: adam                # adam | adamw
   lr: 1.0e-3

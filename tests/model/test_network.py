@@ -38,8 +38,9 @@ def _check_hand_outputs(out: dict[str, torch.Tensor], batch: int, pca: int = 6) 
         dict(in_channels=5, attention="none"),
         dict(in_channels=5, rotation="rot6d"),
         dict(in_channels=5, num_pca_comps=10),
+        dict(in_channels=5, attention="feature_wise_concat"),
     ],
-    ids=["ec", "raw", "no_attention", "rot6d", "pca10"],
+    ids=["ec", "raw", "no_attention", "rot6d", "pca10", "concat"],
 )
 def test_forward_shapes(kwargs: dict) -> None:
     net = Ev2HandsNet(size="small", **kwargs)
@@ -259,9 +260,11 @@ def test_rot6d_round_trip() -> None:
     [
         dict(size="small"),
         dict(size="small", attention="none", in_channels=4),
+        dict(size="small", attention="feature_wise_concat", rotation="rot6d"),
         dict(size="paper", sa1_npoint=64, sa2_npoint=16, reg_npoint=32),
+        dict(size="paper", attention="feature_wise_concat", sa1_npoint=64, sa2_npoint=16, reg_npoint=32),
     ],
-    ids=["small", "small_none_raw", "paper_widths"],
+    ids=["small", "small_none_raw", "small_concat_rot6d", "paper_widths", "paper_concat"],
 )
 def test_fused_path_equals_plain_and_reference(kwargs: dict) -> None:
     torch.manual_seed(1)
@@ -297,3 +300,61 @@ def test_bf16_autocast_fused_path_stays_close_to_fp32() -> None:
     shift = (bf16["joints"].float() - fp32["joints"]).norm(dim=-1)
     assert shift.max() < 2e-3  # metres
     assert shift.max() > 0  # not silently computed in float32
+
+
+def test_concat_regressors_read_the_features_and_the_attention_output() -> None:
+    """``feature_wise_concat``: each regressor reads ``[F ‖ H]``, the backbone's features with the hand's
+    attention output appended (the paper's variant reads H only); plain path equals the reference."""
+    torch.manual_seed(2)
+    concat = Ev2HandsNet(size="small", attention="feature_wise_concat").eval()
+    paper = Ev2HandsNet(size="small").eval()
+    assert concat.regressors[0].sa.in_channels == concat.feature_dim + concat.num_classes
+    assert paper.regressors[0].sa.in_channels == paper.num_classes
+    randomize_for_comparison(concat)
+    points = make_points(2, 256, seed=5)
+    backbone: list[torch.Tensor] = []
+    regressor_inputs: list[torch.Tensor] = []
+    hooks = [
+        concat.fp1.register_forward_hook(lambda _m, _a, out: backbone.append(out)),
+        concat.regressors[0].sa.register_forward_pre_hook(lambda _m, args: regressor_inputs.append(args[1])),
+    ]
+    with torch.no_grad():
+        concat(points)
+    for hook in hooks:
+        hook.remove()
+    feats, dim = regressor_inputs[0], concat.feature_dim
+    assert feats.shape == (2, 256, dim + 4)
+    torch.testing.assert_close(feats[..., :dim], backbone[0])  # F first
+    with torch.no_grad():
+        seg = concat.seg_head(backbone[0])
+        h, _ = concat.attention(concat.query[0](backbone[0]), seg, backbone[0])
+    torch.testing.assert_close(feats[..., dim:], h, atol=1e-4, rtol=0)  # then the left hand's H
+    assert h.abs().max() > 1e-3
+
+
+def test_rot6d_decoding_equals_the_hand_layer_at_its_axis_angle() -> None:
+    """The rot6d head rotates the zero-rotation hand about its root joint: the same joints and vertices as the
+    hand layer run at the output ``global_orient``, also near a half turn, with finite gradients."""
+    torch.manual_seed(0)
+    net = Ev2HandsNet(size="small", rotation="rot6d")
+    prior = _prior()
+    prior["global_orient"] = torch.tensor([[0.0, 3.1, 0.0], [1.2, 0.3, -0.4]])  # left: 3.1 rad, near π
+    net.set_output_prior(**prior)
+    raw = (torch.randn(5, 2, net.raw_dim) * 0.3).requires_grad_(True)
+    out = net.decode(raw)
+    for i, side in enumerate(("left", "right")):
+        hand = load_hand_model(side)
+        expected = hand(
+            global_orient=out["global_orient"][:, i].detach(),
+            hand_pose=out["hand_pose"][:, i].detach(),
+            betas=out["betas"][:, i].detach(),
+            transl=out["transl"][:, i].detach(),
+        )
+        torch.testing.assert_close(out["joints"][:, i].detach(), expected.joints, atol=2e-5, rtol=0)
+        torch.testing.assert_close(out["vertices"][:, i].detach(), expected.vertices, atol=2e-5, rtol=0)
+    matrix = rot6d_to_matrix(out["rot6d"]).detach()
+    from ev2hands.hands.rotations import axis_angle_to_matrix
+
+    torch.testing.assert_close(axis_angle_to_matrix(out["global_orient"]).detach(), matrix, atol=1e-5, rtol=0)
+    out["joints"].sum().backward()
+    assert raw.grad is not None and torch.isfinite(raw.grad).all() and raw.grad[..., :6].abs().sum() > 0

@@ -17,6 +17,7 @@ _EXPORTS = {
     "JointsLoss": "terms",
     "Joints2DLoss": "terms",
     "ManoParamLoss": "terms",
+    "ManoOrientLoss": "terms",
     "SegmentationLoss": "terms",
     "InterhandShapeLoss": "terms",
     "InterhandJointsLoss": "terms",

@@ -26,6 +26,7 @@ from torch import nn
 from ev2hands.data.targets import IGNORE_INDEX
 from ev2hands.hands import PenetrationLoss
 from ev2hands.hands.collisions import fuse_hands
+from ev2hands.hands.rotations import axis_angle_to_matrix
 
 __all__ = [
     "InterhandJointsLoss",
@@ -35,6 +36,7 @@ __all__ = [
     "Joints2DLoss",
     "JointsLoss",
     "LossTerm",
+    "ManoOrientLoss",
     "ManoParamLoss",
     "ManoRegularizer",
     "PresenceLoss",
@@ -209,6 +211,38 @@ class ManoParamLoss(LossTerm):
         mask = self.present(batch, pred) & _flag(batch, "has_mano", pred)[:, None]
         diff = zero_masked(pred - target, mask)
         per_hand = (diff.abs() if self.kind == "l1" else diff * diff).mean(-1)
+        return masked_mean(per_hand, mask)
+
+
+class ManoOrientLoss(ManoParamLoss):
+    """MANO global-rotation loss per present hand with ``has_mano`` (``mano_orient``).
+
+    Networks with an axis-angle output: the ℓ2 of :class:`ManoParamLoss` on ``global_orient`` (paper). When
+    the outputs hold ``rot6d (B,2,6)`` (``rotation="rot6d"``: the predicted matrix's first two columns) the
+    predicted matrix ``R̂`` is compared with the GT's ``R`` by the chordal distance ``‖R̂ − R‖²_F / 6``:
+    smooth everywhere (no 2π wrap, no singularity at π), ``(4 − 4 cos δ) / 6 ≈ δ²/3`` for a rotation error
+    of ``δ`` rad, i.e. the axis-angle term's mean square for small errors, so ``λ_MANO`` keeps its meaning.
+    """
+
+    def __init__(self) -> None:
+        super().__init__("global_orient", "l2", name="mano_orient")
+
+    def forward(self, outputs: Mapping[str, Any], batch: Mapping[str, Any]) -> torch.Tensor:
+        if "rot6d" not in outputs:
+            return super().forward(outputs, batch)
+        rot6d = outputs["rot6d"]
+        target = torch.as_tensor(_get(batch, "global_orient", "batch", self.name), device=rot6d.device)
+        if rot6d.shape[:-1] != target.shape[:-1] or rot6d.shape[-1] != 6 or target.shape[-1] != 3:
+            raise ValueError(
+                f"loss term '{self.name}': outputs['rot6d'] {tuple(rot6d.shape)} must be (B, 2, 6) and "
+                f"batch['global_orient'] {tuple(target.shape)} (B, 2, 3)"
+            )
+        mask = self.present(batch, rot6d) & _flag(batch, "has_mano", rot6d)[:, None]
+        c1, c2 = rot6d[..., :3], rot6d[..., 3:]
+        pred = torch.stack([c1, c2, torch.linalg.cross(c1, c2, dim=-1)], dim=-1)
+        gt = axis_angle_to_matrix(zero_masked(target.to(rot6d.dtype), mask))
+        diff = zero_masked(pred - gt, mask)
+        per_hand = (diff * diff).sum((-1, -2)) / 6.0
         return masked_mean(per_hand, mask)
 
 

@@ -16,7 +16,9 @@ from ev2hands.model.pointnet2 import ball_query_multi, farthest_point_sample, in
 
 __all__ = ["ATTENTIONS", "SIZES", "Ev2HandsNet", "FeatureWiseAttention", "NetSpec"]
 
-ATTENTIONS = ("feature_wise", "none")
+#: ``feature_wise``: the paper's regressors read ``H (B,N,d_s)`` (Eq. 3); ``feature_wise_concat``: they read
+#: ``[F ‖ H] (B,N,D+d_s)``, the event features with the hand's attention output appended; ``none``: ``F``.
+ATTENTIONS = ("feature_wise", "feature_wise_concat", "none")
 
 
 @dataclass(frozen=True)
@@ -231,14 +233,14 @@ class Ev2HandsNet(HandRegressionNet):
         feat = self.fp1.out_channels
         self.feature_dim = feat
         self.seg_head = MLPHead(feat, [spec.seg_hidden], num_classes, dropout=spec.seg_dropout)
-        if attention == "feature_wise":
+        if attention in ("feature_wise", "feature_wise_concat"):
             # Per-point (k=1) query MLPs: the official k=3 conv runs along the random point order.
             self.query = nn.ModuleList(
                 MLPHead(feat, [spec.query_dim], feat, dropout=spec.query_dropout, final_bn=True)
                 for _ in range(2)
             )
             self.attention = FeatureWiseAttention()
-            reg_in = num_classes
+            reg_in = num_classes + (feat if attention == "feature_wise_concat" else 0)
         else:
             self.query = None
             self.attention = None
@@ -309,6 +311,8 @@ class Ev2HandsNet(HandRegressionNet):
                 hand_feats, _ = self.attention(self.query[hand](feats, fused=fused), seg_logits, feats)
             else:
                 hand_feats = feats
+            if self.attention_kind == "feature_wise_concat":
+                hand_feats = torch.cat([feats, hand_feats.to(feats.dtype)], dim=-1)  # [F ‖ H]
             raws.append(self.regressors[hand](xyz, hand_feats, reg_xyz, g_reg, fused=fused))
         out = self.decode(torch.stack(raws, 1))
         out["seg_logits"] = seg_logits

@@ -8,6 +8,10 @@ transl (3, decimetres: ``transl = 0.1 · raw`` metres), presence logit (1, if en
 **Output prior.** :meth:`HandRegressionNet.set_output_prior` stores per-hand mean parameters as persistent
 buffers (they are part of the checkpoint); ``hand_pose``, ``betas`` and ``transl`` are ``raw + prior``, the
 axis-angle rotation is ``raw + prior`` and the 6D rotation is composed, ``R = R6D(raw + I₆) · R_prior``.
+With ``rotation="rot6d"`` the hand layer runs at zero global rotation and its output is rotated by ``R``
+about the shaped root joint (exact: the gradient reaches ``R`` without an axis-angle round trip); the
+``global_orient`` output is ``R``'s axis-angle and ``rot6d`` its first two columns, which the loss set
+supervises with the chordal distance to the GT rotation (``ev2hands.losses.ManoOrientLoss``).
 The last regressor layers start with small weights (std ``1e-4/√fan_in``) and zero bias, so an untrained
 network predicts about the prior (the training set's mean when the trainer sets it).
 
@@ -54,6 +58,27 @@ def rot6d_to_matrix(x: Tensor) -> Tensor:
 def matrix_to_rot6d(matrix: Tensor) -> Tensor:
     """Rotation matrices ``(..., 3, 3)`` → their 6D representation (first two columns) ``(..., 6)``."""
     return torch.cat([matrix[..., :, 0], matrix[..., :, 1]], dim=-1)
+
+
+def _rotated_about_root(
+    hand: nn.Module, matrix: Tensor, hand_pose: Tensor, betas: Tensor, transl: Tensor
+) -> tuple[Tensor, Tensor]:
+    """The hand layer's ``(vertices (B,778,3), joints (B,21,3))`` with the global rotation given as a matrix
+    ``(B,3,3)``: the layer at zero global rotation, rotated about the shaped root joint ``j0``
+    (``X = R (X₀ − j0) + j0 + t``; MANO's root rotation acts about ``j0`` and no blend shape depends on it).
+    Exact, and the gradient reaches the matrix without an axis-angle round trip."""
+    res = hand(
+        global_orient=torch.zeros_like(transl),
+        hand_pose=hand_pose,
+        betas=betas,
+        transl=torch.zeros_like(transl),
+    )
+    root = hand.shaped_joints(betas)[:, :1]  # (B,1,3)
+
+    def rotate(x: Tensor) -> Tensor:
+        return (x - root) @ matrix.transpose(1, 2) + root + transl[:, None]
+
+    return rotate(res.vertices), rotate(res.joints)
 
 
 def _as_prior(name: str, value: Any, width: int) -> Tensor:
@@ -142,6 +167,7 @@ class HandRegressionNet(nn.Module):
             o += NUM_BETAS
             transl = raw[..., o : o + 3] * TRANSL_SCALE + self.prior_transl
             out: dict[str, Tensor] = {}
+            matrix: Tensor | None = None
             if self.rotation == "axis_angle":
                 global_orient = rot + self.prior_global_orient
             else:
@@ -153,14 +179,19 @@ class HandRegressionNet(nn.Module):
                 out["rot6d"] = matrix_to_rot6d(matrix)
             verts, joints = [], []
             for i, hand in enumerate(self.hand_models):
-                res = hand(
-                    global_orient=global_orient[:, i],
-                    hand_pose=hand_pose[:, i],
-                    betas=betas[:, i],
-                    transl=transl[:, i],
-                )
-                verts.append(res.vertices)
-                joints.append(res.joints)
+                if matrix is None:
+                    res = hand(
+                        global_orient=global_orient[:, i],
+                        hand_pose=hand_pose[:, i],
+                        betas=betas[:, i],
+                        transl=transl[:, i],
+                    )
+                    verts.append(res.vertices)
+                    joints.append(res.joints)
+                else:
+                    v, j = _rotated_about_root(hand, matrix[:, i], hand_pose[:, i], betas[:, i], transl[:, i])
+                    verts.append(v)
+                    joints.append(j)
             out.update(
                 global_orient=global_orient,
                 hand_pose=hand_pose,

@@ -170,11 +170,13 @@ def reference_forward(net: Ev2HandsNet, points: Tensor) -> dict[str, Tensor]:
     seg_logits = _head(feats, net.seg_head)
     raws = []
     for hand in range(2):
-        if net.attention_kind == "feature_wise":
+        if net.attention_kind in ("feature_wise", "feature_wise_concat"):
             query = _head(feats, net.query[hand])  # (B, N, F)
             scores = torch.bmm(seg_logits.transpose(1, 2), query) / (seg_logits.shape[-1] ** 0.5)
             attn = torch.softmax(scores, dim=1)  # (B, 4, F)
             hand_feats = torch.bmm(feats, attn.transpose(1, 2))  # (B, N, 4)
+            if net.attention_kind == "feature_wise_concat":
+                hand_feats = torch.cat([feats, hand_feats], dim=-1)  # (B, N, F + 4)
         else:
             hand_feats = feats
         reg = net.regressors[hand]

@@ -21,11 +21,54 @@ import torch
 
 from .evaluation import PredictionRecorder
 
-__all__ = ["Ev2HandsModule", "NonFiniteLossError"]
+__all__ = ["Ev2HandsModule", "HandModelMismatchError", "NonFiniteLossError", "check_dataset_hand_model"]
 
 
 class NonFiniteLossError(RuntimeError):
     """The training loss became NaN or infinite; the run stopped and kept its last good checkpoint."""
+
+
+class HandModelMismatchError(ValueError):
+    """A synthetic dataset's GT was made with another hand model than the one the network decodes with."""
+
+
+def check_dataset_hand_model(net: torch.nn.Module, root: str | Path) -> None:
+    """Raise :class:`HandModelMismatchError` unless the dataset at ``root`` was generated with the hand model
+    ``net`` decodes with.
+
+    Compares the manifest's ``hand_model`` fields ``name`` (``"mano"`` or the stand-in's ``"standin-v1"``),
+    ``num_pca_comps`` and ``flat_hand_mean`` with the network's left hand layer; the message names the
+    manifest, the field and both values. A network without hand layers is not checked.
+    """
+    from ev2hands.data import load_manifest
+    from ev2hands.data.synthetic import MANIFEST_NAME
+
+    hands = getattr(net, "hand_models", None)
+    if hands is None or len(hands) == 0:
+        return
+    hand = hands[0]
+    path = Path(root) / MANIFEST_NAME
+    recorded = load_manifest(root).get("hand_model")
+    if not isinstance(recorded, Mapping) or "name" not in recorded:
+        raise HandModelMismatchError(
+            f"{path}: field 'hand_model.name' is missing: cannot tell which hand model made the GT "
+            f"(expected a mapping with name, num_pca_comps, flat_hand_mean; regenerate the dataset)"
+        )
+    ours = {
+        "name": str(hand.name),
+        "num_pca_comps": int(hand.num_pca_comps),
+        "flat_hand_mean": bool(hand.flat_hand_mean),
+    }
+    model_path = getattr(net, "hand_model_path", None)
+    for field, value in ours.items():
+        if field in recorded and recorded[field] != value:
+            raise HandModelMismatchError(
+                f"{path}: field 'hand_model.{field}' is {recorded[field]!r}, but the network's hand model "
+                f"has {field}={value!r} (model.net.hand_model_path={model_path!r})."
+                " The GT joints and MANO targets would not fit the network's hand layer: train with the "
+                "hand model the dataset was generated with (model.net.hand_model_path=DIR of MANO_*.pkl, or "
+                "'standin'; null follows EV2HANDS_MANO_DIR) or regenerate the dataset with this one."
+            )
 
 
 class Ev2HandsModule(L.LightningModule):
@@ -70,7 +113,10 @@ class Ev2HandsModule(L.LightningModule):
             }
         )
         self.net = build_network(dict(self.hparams["net"]))
-        self.loss_set = LossSet(**dict(self.hparams["loss"]))
+        loss_kwargs = dict(self.hparams["loss"])
+        # The intersection loss's faces come from the network's hand model unless the loss names its own.
+        loss_kwargs.setdefault("hand_model_path", self.hparams["net"].get("hand_model_path"))
+        self.loss_set = LossSet(**loss_kwargs)
         self.recorders = {stage: PredictionRecorder() for stage in ("val", "test")}
         self.last_test: dict[str, Any] | None = None
         #: ``(2,21,3)`` metres: the mean-pose baseline's prediction; when set, validation also logs its

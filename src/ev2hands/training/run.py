@@ -32,7 +32,7 @@ __all__ = ["evaluate", "resolve_output_dir", "train", "write_run_files"]
 
 log = logging.getLogger("ev2hands")
 
-SWITCHES = ("representation", "attention", "seg", "ial", "finetune")
+SWITCHES = ("representation", "attention", "rotation", "seg", "ial", "finetune")
 #: The data keys that decide which windows a split is cut into; recorded in the checkpoint
 #: (``run.data_windows``) so that ``ev2hands.evaluate`` re-tests on the windows the run was tested on.
 WINDOW_KEYS = ("window", "window_us", "stride_us", "min_events", "count", "count_stride")
@@ -175,7 +175,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
     from hydra.utils import instantiate
 
     from .checkpoint import read_checkpoint
-    from .module import NonFiniteLossError
+    from .module import NonFiniteLossError, check_dataset_hand_model
 
     output_dir = resolve_output_dir(cfg)
     output_dir.mkdir(parents=True, exist_ok=True)
@@ -186,6 +186,8 @@ def train(cfg: DictConfig) -> dict[str, float]:
         datamodule.prepare_data()
         camera = _camera_of(datamodule)
         module = build_module(cfg, camera)
+        if datamodule_has_mano(datamodule):  # GT made with another hand model would train silently
+            check_dataset_hand_model(module.net, datamodule.root)
         if cfg.get("ckpt_path"):
             read_checkpoint(cfg.ckpt_path)  # clear errors before Lightning touches it
         if cfg.get("init_from"):
