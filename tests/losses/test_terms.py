@@ -16,6 +16,7 @@ from ev2hands.losses import (
     IntersectionLoss,
     Joints2DLoss,
     JointsLoss,
+    ManoOrientLoss,
     ManoParamLoss,
     ManoRegularizer,
     PresenceLoss,
@@ -264,3 +265,40 @@ def test_bad_input_names_the_key() -> None:
         ManoParamLoss("hand_pose")(outputs, batch)
     with pytest.raises(ValueError, match="K"):
         Joints2DLoss()(outputs, dict(batch, K=torch.eye(3)))
+
+
+def test_orient_loss_is_chordal_on_rot6d_outputs_and_the_papers_l2_otherwise() -> None:
+    from ev2hands.hands.rotations import axis_angle_to_matrix
+    from ev2hands.model import matrix_to_rot6d
+
+    outputs, batch = make_case()
+    term = ManoOrientLoss()
+    axis = torch.tensor([0.0, 0.6, 0.8])
+    delta = 0.05
+    # axis-angle networks: the mean square of the axis-angle difference (paper)
+    moved = shifted(outputs, "global_orient", delta * axis)
+    assert term(moved, batch).item() == pytest.approx(delta**2 / 3, rel=1e-5)
+
+    def rot6d_outputs(matrix: torch.Tensor) -> dict:
+        return {**outputs, "rot6d": matrix_to_rot6d(matrix).requires_grad_()}
+
+    gt = axis_angle_to_matrix(batch["global_orient"])
+    assert term(rot6d_outputs(gt), batch).item() == pytest.approx(0.0, abs=1e-10)
+    # a rotation error of delta rad about any axis: (4 - 4 cos δ) / 6 ≈ δ² / 3, as the axis-angle term
+    err = axis_angle_to_matrix(delta * axis).expand_as(gt)
+    value = term(rot6d_outputs(err @ gt), batch)
+    assert value.item() == pytest.approx((4 - 4 * math.cos(delta)) / 6, rel=1e-4)
+    # the same rotation written with another axis-angle (|θ| − 2π) gives 0: no wrap; the l2 would not
+    angle = batch["global_orient"].norm(dim=-1, keepdim=True)
+    wrapped = dict(batch, global_orient=batch["global_orient"] * (1 - 2 * math.pi / angle))
+    assert term(rot6d_outputs(gt), wrapped).item() == pytest.approx(0.0, abs=1e-8)
+    assert term(outputs, wrapped).item() > 1.0
+    # masks and gradient as the other MANO terms
+    rot = rot6d_outputs(err @ gt)
+    absent = dict(batch, present=torch.tensor([[True, False], [False, False]]))
+    only = term(rot, absent)
+    assert only.item() == pytest.approx((4 - 4 * math.cos(delta)) / 6, rel=1e-4)
+    only.backward()
+    grad = rot["rot6d"].grad
+    assert grad[0, 0].abs().sum() > 0 and grad[0, 1].abs().sum() == 0 and grad[1].abs().sum() == 0
+    assert term(rot6d_outputs(err @ gt), dict(batch, has_mano=torch.zeros(2, dtype=torch.bool))).item() == 0

@@ -273,3 +273,50 @@ def test_validation_logs_the_mean_pose_baseline(compose_train, train_dataset, tm
         assert 0.0 <= float(rows[-1][key]) <= 1.0
     assert float(rows[-1]["val/baseline_mpjpe_mm"]) > 0.0
     assert rows[-1]["val/r_auc"] and rows[-1]["val/baseline_r_auc"] != rows[-1]["val/r_auc"]
+
+
+def _dataset_with_hand_model(source: Path, target: Path, **hand_model: object) -> Path:
+    import shutil
+
+    shutil.copytree(source, target)
+    manifest = json.loads((target / "manifest.json").read_text())
+    manifest["hand_model"].update(hand_model)
+    (target / "manifest.json").write_text(json.dumps(manifest))
+    return target
+
+
+def test_dataset_of_another_hand_model_is_refused_before_training(compose_train, train_dataset, tmp_path):
+    """A dataset generated with ``hand_model.model_path=DIR`` (real MANO) must not train the stand-in net."""
+    from ev2hands.training.module import HandModelMismatchError
+
+    mano = _dataset_with_hand_model(train_dataset, tmp_path / "mano_data", name="mano")
+    cfg = compose_train(f"data.root={mano}", "trainer.max_steps=1", output=tmp_path / "run")
+    with pytest.raises(HandModelMismatchError) as info:
+        train(cfg)
+    message = str(info.value)
+    assert str(mano / "manifest.json") in message and "'hand_model.name'" in message
+    assert "'mano'" in message and "'standin-v1'" in message
+    assert not (tmp_path / "run" / "checkpoints").exists()  # refused before any step
+    cfg = compose_train(f"data.root={train_dataset}", "model.net.num_pca_comps=10", output=tmp_path / "pca")
+    with pytest.raises(HandModelMismatchError, match=r"'hand_model.num_pca_comps' is 6.*num_pca_comps=10"):
+        train(cfg)
+
+
+def test_rot6d_and_concat_train_and_rebuild_from_the_checkpoint(compose_train, train_dataset, tmp_path):
+    from ev2hands.training.checkpoint import load_network
+
+    run = tmp_path / "run"
+    cfg = compose_train(f"data.root={train_dataset}", "rotation=rot6d", "attention=feature_wise_concat",
+                        "trainer.max_steps=2", "test=false", output=run)  # fmt: skip
+    assert cfg.model.net.rotation == "rot6d" and cfg.model.net.attention == "feature_wise_concat"
+    train(cfg)
+    loaded = load_network(run / "checkpoints" / "last.ckpt")
+    assert loaded.net.rotation == "rot6d" and loaded.net.attention_kind == "feature_wise_concat"
+    assert loaded.hparams["run"]["rotation"] == "rot6d"
+    points = torch.rand(1, 128, 5) * 2 - 1
+    with torch.no_grad():
+        out = loaded.net(points)
+    assert out["rot6d"].shape == (1, 2, 6) and torch.isfinite(out["joints"]).all()
+    state = _net_state(run / "checkpoints" / "last.ckpt")
+    torch.testing.assert_close(loaded.net.state_dict()["regressors.0.head.layers.1.linear.weight"],
+                               state["net.regressors.0.head.layers.1.linear.weight"])  # fmt: skip
