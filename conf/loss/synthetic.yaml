@@ -1,6 +1,9 @@
 # Loss set on synthetic data (paper Sec. 3.4, ev2hands.losses.LossSet, docs/losses_metrics.md). The paper's
-# weights; a weight of 0 skips the term entirely. Joint terms are on millimetres (as the official
-# code); the intersection term keeps LossSet's defaults (sigma 0.5, exponent 8: the official magnitude).
+# weights except λβ = 0: every synthetic sample has its GT β, and the paper's λβ = 25 (loss=paper_literal)
+# beside λ_MANO = 10 biases β to 0.29× GT, 4.5 mm of joint error at the loss's optimum
+# (benchmarks/bench_beta_bias.py); λθ stays (its bias is 0.25 %). A weight of 0 skips the term entirely.
+# Joint terms are on millimetres (as the official code); the intersection term keeps LossSet's defaults
+# (sigma 0.5, exponent 8: the official magnitude).
 mode: synthetic
 weights:
   joints: 0.01            # λjoints, absolute 3D joints (per-joint Euclidean distance, mm)
@@ -15,8 +18,8 @@ weights:
   interhand_joints: 100.0
   interhand_transl: 100.0
   intersection: ${ial.weight}  # λisec (ial=enabled: 100, ial=disabled: 0)
-  regularizer: 1.0        # L_reg (λθ = 0.025, λβ = 25 inside)
+  regularizer: 1.0        # L_reg (λθ = 0.025, λβ = reg_shape inside)
   presence: 1.0           # per-hand presence BCE (beyond the paper)
 seg_class_weights: [1.0, 30.0, 30.0, 10.0]
 reg_pose: 0.025
-reg_shape: 25.0
+reg_shape: 0.0           # λβ; the paper's 25 (loss=paper_literal) shrinks β to 0.29× GT

@@ -71,3 +71,36 @@ def test_unknown_preset_lists_the_presets(tmp_path: Path) -> None:
     for preset in PRESETS:
         assert preset in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_default_loss_leaves_beta_unbiased_and_paper_literal_keeps_the_papers(compose_train, train_dataset):
+    """loss=synthetic (default) is the paper's set with λβ = 0; loss=paper_literal keeps λβ = 25
+    (benchmarks/bench_beta_bias.py: β at 0.29× GT with it)."""
+    from omegaconf import OmegaConf
+
+    from ev2hands.losses import LossSet
+
+    default = OmegaConf.to_container(compose_train(f"data.root={train_dataset}").loss, resolve=True)
+    literal = OmegaConf.to_container(
+        compose_train(f"data.root={train_dataset}", "loss=paper_literal").loss, resolve=True
+    )
+    assert default["reg_shape"] == 0.0 and literal["reg_shape"] == 25.0
+    assert {k: v for k, v in default.items() if k != "reg_shape"} == {
+        k: v for k, v in literal.items() if k != "reg_shape"
+    }
+    assert literal["reg_pose"] == 0.025 and literal["weights"]["mano_shape"] == 10.0
+    paper = LossSet.synthetic()
+    assert paper.terms["regularizer"].reg_shape == 25.0 and paper.weights == LossSet(**literal).weights
+
+
+@pytest.mark.parametrize("group", ["rotation=rot6d", "attention=feature_wise_concat"])
+def test_network_switches_reach_the_network(group, compose_train, train_dataset) -> None:
+    cfg = compose_train(f"data.root={train_dataset}", group)
+    module = build_module(cfg, camera=None)
+    key, value = group.split("=")
+    assert module.hparams["net"][key] == value and module.hparams["run"][key] == value
+    net = module.net
+    assert (net.rotation if key == "rotation" else net.attention_kind) == value
+    default = build_module(compose_train(f"data.root={train_dataset}"), camera=None)
+    assert default.hparams["net"]["rotation"] == "axis_angle"
+    assert default.hparams["net"]["attention"] == "feature_wise"
