@@ -9,7 +9,7 @@ intersection terms are off (they do not depend on β and θ here, or only throug
 the regression slope of the optimum on the GT (1 = unbiased; ``λ_MANO/(λ_MANO + λβ)`` without joint terms),
 and the 3D joint error of the optimum against the GT, absolute and root-relative, in mm.
 
-Run: `.venv/bin/python benchmarks/bench_beta_bias.py [--loss paper_literal synthetic] [--samples 64]`.
+Run: `.venv/bin/python benchmarks/bench_beta_bias.py [--loss paper_literal synthetic] [--samples 32]`.
 """
 
 from __future__ import annotations
@@ -32,10 +32,15 @@ from ev2hands.synth.motion.subjects import make_subjects
 OFF = {"seg": 0.0, "presence": 0.0, "intersection": 0.0}
 
 
-def loss_config(name: str, reg_shape: float | None) -> dict:
-    """The composed ``loss=name`` group (real conf values) with the β-independent terms switched off."""
+def loss_config(case: str, reg_shape: float | None) -> dict:
+    """The composed loss config of ``case`` (real conf values) with the β-independent terms switched off.
+
+    ``case``: a loss group name (``paper_literal`` → ``loss=paper_literal``) or comma-separated overrides of
+    the train config (``+experiment=quickstart,loss.reg_shape=25``).
+    """
+    overrides = case.split(",") if "=" in case else [f"loss={case}"]
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(config_name="train", overrides=[f"loss={name}"])
+        cfg = compose(config_name="train", overrides=overrides)
     loss = OmegaConf.to_container(cfg.loss, resolve=True)
     assert isinstance(loss, dict)
     loss["weights"] = {**loss["weights"], **OFF}
@@ -77,7 +82,9 @@ def optimum(loss_set: LossSet, hands: list, gt: dict, batch: dict, steps: int) -
     """β and θ minimising ``loss_set`` with every other prediction at its GT, started at 0 (the prior)."""
     free = {key: torch.zeros_like(gt[key]).requires_grad_() for key in ("betas", "hand_pose")}
     opt = torch.optim.Adam(free.values(), lr=0.05)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 0.002 + 0.998 * 0.5 * (1 + math.cos(math.pi * s / steps)))
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: 0.002 + 0.998 * 0.5 * (1 + math.cos(math.pi * s / steps))
+    )
     for _ in range(steps):
         params = {**gt, **free}
         joints, vertices = decode(hands, params)
@@ -96,10 +103,20 @@ def slope(pred: torch.Tensor, target: torch.Tensor) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--loss", nargs="+", default=["paper_literal", "synthetic"])
+    parser.add_argument(
+        "--loss",
+        nargs="+",
+        default=[
+            "paper_literal",
+            "synthetic",
+            "+experiment=quickstart,loss.reg_shape=25",
+            "+experiment=quickstart",
+        ],
+        help="loss group names or comma-separated train-config overrides",
+    )
     parser.add_argument("--reg-shape", nargs="*", type=float, default=[], help="extra λβ values on --loss[0]")
-    parser.add_argument("--samples", type=int, default=64)
-    parser.add_argument("--steps", type=int, default=1500)
+    parser.add_argument("--samples", type=int, default=32)
+    parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.manual_seed(args.seed)
