@@ -7,5 +7,6 @@ net:
   size: paper
 optimizer:
   lr: 5.0e-5
+  finetune_lr: 5.0e-5   # the paper's one learning rate, also for fine-tuning on Ev2Hands-R
 scheduler:
   name: none

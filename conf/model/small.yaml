@@ -12,6 +12,7 @@ optimizer:
   name: adam                # adam | adamw
   lr: 1.0e-3
   weight_decay: 0.0
+  finetune_lr: 1.0e-4       # finetune=real's lr at this size (docs/training.md, "Fine-tuning learning rate")
 scheduler:
   name: cosine              # none | cosine (to 5% of lr over trainer.max_steps) | step
   warmup_steps: 50

@@ -77,7 +77,8 @@ class Ev2HandsModule(L.LightningModule):
     Args:
         net: :func:`ev2hands.model.build_network` config (``name``, ``size``, ``in_channels``, ...).
         loss: loss-set config (``mode`` synthetic|real, ``weights`` by term name, ``seg_class_weights``).
-        optimizer: ``name`` (adam|adamw), ``lr``, ``weight_decay``.
+        optimizer: ``name`` (adam|adamw), ``lr``, ``weight_decay`` (other keys, such as the config's
+            ``finetune_lr``, are kept in the hyper-parameters and not used here).
         scheduler: ``name`` none|cosine|step (+ ``warmup_steps``, ``step_size``, ``gamma``) or ``None``.
         representation: the input representation the network reads (stored for the tracker).
         camera: the training camera (``width``, ``height``, ``K``) or ``None``.
