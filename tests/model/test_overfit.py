@@ -4,10 +4,10 @@
 
 The trajectory is not bit-identical across CPUs and thread counts (BLAS kernels and reduction orders
 differ), and past ~40 steps the loss oscillates, so the assertion takes the best of the last 10 steps and a
-factor 3. Measured L0 → L60 ratios (fixed seeds; ``/tmp`` probe of this loop): AMD EPYC (issue 16), 2
-threads: 4.98× (69.2 → 13.9 mm); AMD EPYC (2-core dev machine), 1 torch thread: 7.80×, 2 threads: 8.86×;
-the same loop on another problem draw (seeds + 1), 1 thread: 11.4×. At step 40 all of them lie in
-4.3–5.3×. The worst measured ratio is 1.66× above the threshold.
+factor 3. Measured L0 → L60 ratios of this loop (fixed seeds): AMD EPYC (issue 16, the suite's 2 torch
+threads): 4.98× (69.2 → 13.9 mm); AMD EPYC (2-core dev machine), 1 torch thread: 7.80×, 2 threads: 8.86×;
+the same loop on another problem draw (seeds + 1), 1 thread: 11.4×. At step 40 the three measured here lie
+in 4.3–5.3×. The worst measured ratio is 1.66× above the threshold.
 """
 
 from __future__ import annotations
@@ -44,4 +44,4 @@ def test_small_net_overfits_one_batch() -> None:
         opt.step()
         losses.append(loss.item())
     best = min(losses[-10:])
-    assert best < losses[0] / 3, f"joint L1 {losses[0] * 1000:.1f} mm → best of the last 10: {best * 1000:.1f} mm"
+    assert best < losses[0] / 3, f"joint L1 {losses[0] * 1000:.1f} mm → best of last 10 {best * 1000:.1f} mm"

@@ -107,7 +107,7 @@ def test_network_switches_reach_the_network(group, compose_train, train_dataset)
 
 
 def test_finetune_lr_is_the_papers_at_paper_scale(compose_train, real_root) -> None:
-    """finetune=real: 1e-4 at CPU scale (a tenth of its 1e-3 pre-training), the paper's 5e-5 at paper scale."""
+    """finetune=real: 1e-4 at CPU scale (a tenth of its 1e-3 pre-training), the paper's 5e-5 at paper size."""
     cpu = compose_train("+experiment=finetune_real", f"data.root={real_root}")
     paper = compose_train("+experiment=finetune_real", "scale=paper", f"data.root={real_root}", fast=False)
     assert cpu.model.optimizer.lr == pytest.approx(1e-4) and cpu.model.net.size == "small"
