@@ -7,7 +7,7 @@ global rotation; hands 0.45–0.6 m in front of the camera) every prediction is 
 :class:`ev2hands.losses.LossSet`, decoded through the hand layer. Segmentation, presence and the
 intersection terms are off (they do not depend on β and θ here, or only through rare GT contacts). Printed:
 the regression slope of the optimum on the GT (1 = unbiased; ``λ_MANO/(λ_MANO + λβ)`` without joint terms),
-and the 3D joint error of the optimum against the GT, absolute and root-relative, in mm.
+and the 3D error of the optimum against the GT (joints absolute and root-relative, mean vertex error), in mm.
 
 Run: `.venv/bin/python benchmarks/bench_beta_bias.py [--loss paper_literal synthetic] [--samples 32]`.
 """
@@ -123,7 +123,7 @@ def main() -> None:
     hands = [load_hand_model(side) for side in ("left", "right")]
     gt = gt_batch(args.samples, args.seed)
     with torch.no_grad():
-        gt_joints, _ = decode(hands, gt)
+        gt_joints, gt_vertices = decode(hands, gt)
     batch = {
         **gt,
         "joints": gt_joints,
@@ -132,22 +132,25 @@ def main() -> None:
     }
     runs = [(name, None) for name in args.loss] + [(args.loss[0], r) for r in args.reg_shape]
     print(f"{cpu_model()}; hand model {hands[0].name}; {args.samples} samples × 2 hands, {args.steps} steps")
-    print("| loss | λ_MANO (β) | λβ | β slope | θ slope | MPJPE (mm) | root-rel. MPJPE (mm) | s |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    print(
+        "| loss | λ_MANO (β) | λβ | β slope | θ slope | MPJPE (mm) | root-rel. MPJPE (mm) | vertex (mm) | s |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name, reg_shape in runs:
         cfg = loss_config(name, reg_shape)
         loss_set = LossSet(**cfg)
         start = time.perf_counter()
         best = optimum(loss_set, hands, gt, batch, args.steps)
         with torch.no_grad():
-            joints, _ = decode(hands, {**gt, **best})
+            joints, vertices = decode(hands, {**gt, **best})
+        vert = (vertices - gt_vertices).norm(dim=-1).mean() * 1000
         err = (joints - gt_joints).norm(dim=-1) * 1000
         rel = ((joints - joints[:, :, :1]) - (gt_joints - gt_joints[:, :, :1])).norm(dim=-1)[:, :, 1:] * 1000
         label = name if reg_shape is None else f"{name}, reg_shape={reg_shape:g}"
         print(
             f"| {label} | {cfg['weights']['mano_shape']:g} | {cfg['reg_shape']:g} | "
             f"{slope(best['betas'], gt['betas']):.3f} | {slope(best['hand_pose'], gt['hand_pose']):.3f} | "
-            f"{err.mean():.2f} | {rel.mean():.2f} | {time.perf_counter() - start:.0f} |",
+            f"{err.mean():.2f} | {rel.mean():.2f} | {vert:.2f} | {time.perf_counter() - start:.0f} |",
             flush=True,
         )
 

@@ -23,3 +23,4 @@ weights:
 seg_class_weights: [1.0, 30.0, 30.0, 10.0]
 reg_pose: 0.025
 reg_shape: 0.0           # λβ; the paper's 25 (loss=paper_literal) shrinks β to 0.29× GT
+seg_warmup_steps: 0     # first N steps: every term but seg ramps linearly from 0 (0: off, the paper)

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 from hydra.utils import instantiate
 
 from ev2hands.paths import CONF_DIR
@@ -113,3 +114,19 @@ def test_finetune_lr_is_the_papers_at_paper_scale(compose_train, real_root) -> N
     assert cpu.model.optimizer.lr == pytest.approx(1e-4) and cpu.model.net.size == "small"
     assert paper.model.optimizer.lr == pytest.approx(5e-5) and paper.model.net.size == "paper"
     assert compose_train(f"data.root={real_root}").model.optimizer.lr == pytest.approx(1e-3)
+
+
+def test_seg_warmup_ramps_every_term_but_seg(compose_train, train_dataset) -> None:
+    from ev2hands.training.module import seg_warmup_total
+
+    weighted = {"seg": torch.tensor(2.0), "joints": torch.tensor(10.0), "presence": torch.tensor(1.0)}
+    assert seg_warmup_total(weighted, 0, 100).item() == pytest.approx(2.0)  # segmentation only
+    assert seg_warmup_total(weighted, 25, 100).item() == pytest.approx(2.0 + 0.25 * 11.0)
+    assert seg_warmup_total(weighted, 100, 100).item() == pytest.approx(13.0)
+    assert seg_warmup_total(weighted, 3, 0).item() == pytest.approx(13.0)  # off
+    no_seg = {k: v for k, v in weighted.items() if k != "seg"}
+    assert seg_warmup_total(no_seg, 0, 100).item() == pytest.approx(11.0)  # nothing to warm up: no ramp
+    cfg = compose_train(f"data.root={train_dataset}", "loss.seg_warmup_steps=40")
+    module = build_module(cfg, camera=None)
+    assert module.seg_warmup_steps == 40 and module.hparams["loss"]["seg_warmup_steps"] == 40
+    assert build_module(compose_train(f"data.root={train_dataset}"), camera=None).seg_warmup_steps == 0

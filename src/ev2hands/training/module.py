@@ -21,11 +21,33 @@ import torch
 
 from .evaluation import PredictionRecorder
 
-__all__ = ["Ev2HandsModule", "HandModelMismatchError", "NonFiniteLossError", "check_dataset_hand_model"]
+__all__ = [
+    "Ev2HandsModule",
+    "HandModelMismatchError",
+    "NonFiniteLossError",
+    "check_dataset_hand_model",
+    "seg_warmup_total",
+]
 
 
 class NonFiniteLossError(RuntimeError):
     """The training loss became NaN or infinite; the run stopped and kept its last good checkpoint."""
+
+
+def seg_warmup_total(weighted: Mapping[str, torch.Tensor], step: int, warmup_steps: int) -> torch.Tensor:
+    """Training total of the weighted terms with a segmentation warm-up: for ``step < warmup_steps`` every
+    term but ``seg`` is scaled by ``step / warmup_steps`` (a linear ramp from 0), so the segmentation, and
+    with it the attention's keys, trains before the regression gradients reach it through the attention.
+    Without a ``seg`` term (LNES, ``seg=none``) or with ``warmup_steps <= 0`` it is the plain sum."""
+    values = dict(weighted)
+    if warmup_steps > 0 and step < warmup_steps and "seg" in values:
+        ramp = max(int(step), 0) / warmup_steps
+        values = {name: value if name == "seg" else value * ramp for name, value in values.items()}
+    total = None
+    for value in values.values():
+        total = value if total is None else total + value
+    assert total is not None
+    return total
 
 
 class HandModelMismatchError(ValueError):
@@ -76,7 +98,8 @@ class Ev2HandsModule(L.LightningModule):
 
     Args:
         net: :func:`ev2hands.model.build_network` config (``name``, ``size``, ``in_channels``, ...).
-        loss: loss-set config (``mode`` synthetic|real, ``weights`` by term name, ``seg_class_weights``).
+        loss: loss-set config (``mode`` synthetic|real, ``weights`` by term name, ``seg_class_weights``, ...;
+            ``seg_warmup_steps`` is the trainer's own: :func:`seg_warmup_total`).
         optimizer: ``name`` (adam|adamw), ``lr``, ``weight_decay`` (other keys, such as the config's
             ``finetune_lr``, are kept in the hyper-parameters and not used here).
         scheduler: ``name`` none|cosine|step (+ ``warmup_steps``, ``step_size``, ``gamma``) or ``None``.
@@ -115,6 +138,8 @@ class Ev2HandsModule(L.LightningModule):
         )
         self.net = build_network(dict(self.hparams["net"]))
         loss_kwargs = dict(self.hparams["loss"])
+        #: Steps of the segmentation warm-up (:func:`seg_warmup_total`); 0: none (the paper).
+        self.seg_warmup_steps = int(loss_kwargs.pop("seg_warmup_steps", 0) or 0)
         # The intersection loss's faces come from the network's hand model unless the loss names its own.
         loss_kwargs.setdefault("hand_model_path", self.hparams["net"].get("hand_model_path"))
         self.loss_set = LossSet(**loss_kwargs)
@@ -135,7 +160,11 @@ class Ev2HandsModule(L.LightningModule):
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor | None:
         outputs = self.net(batch["events"])
-        total, terms = self._losses(outputs, batch)
+        result = self.loss_set(outputs, batch)
+        terms = dict(result.terms)
+        total = result.total
+        if self.seg_warmup_steps > 0 and result.weighted:
+            total = seg_warmup_total(result.weighted, int(self.global_step), self.seg_warmup_steps)
         if not torch.isfinite(total):
             self._stop_on_nonfinite(total, terms)
             return None
