@@ -44,6 +44,7 @@ def loss_config(case: str, reg_shape: float | None) -> dict:
     loss = OmegaConf.to_container(cfg.loss, resolve=True)
     assert isinstance(loss, dict)
     loss["weights"] = {**loss["weights"], **OFF}
+    loss.pop("seg_warmup_steps", None)  # the trainer's, not a LossSet argument
     if reg_shape is not None:
         loss["reg_shape"] = reg_shape
     return loss

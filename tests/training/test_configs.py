@@ -91,6 +91,7 @@ def test_default_loss_leaves_beta_unbiased_and_paper_literal_keeps_the_papers(co
     }
     assert literal["reg_pose"] == 0.025 and literal["weights"]["mano_shape"] == 10.0
     paper = LossSet.synthetic()
+    literal.pop("seg_warmup_steps")  # the trainer's (Ev2HandsModule), not a LossSet argument
     assert paper.terms["regularizer"].reg_shape == 25.0 and paper.weights == LossSet(**literal).weights
 
 
