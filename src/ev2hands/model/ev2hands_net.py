@@ -169,7 +169,9 @@ class Ev2HandsNet(HandRegressionNet):
     ``x', y', t', p``, ``in_channels=4``). ``forward`` returns ``seg_logits (B,N,num_classes)``,
     ``global_orient (B,2,3)``, ``hand_pose (B,2,P)``, ``betas (B,2,10)``, ``transl (B,2,3)`` [m],
     ``presence_logit (B,2)`` (if ``presence``), ``joints (B,2,21,3)``, ``vertices (B,2,778,3)`` [m], hands
-    [left, right]; with ``rotation="rot6d"`` also ``rot6d (B,2,6)``.
+    [left, right]; with ``rotation="rot6d"`` also ``rot6d (B,2,6)``. ``attention`` (:data:`ATTENTIONS`): the
+    regressors read ``H`` (``"feature_wise"``, the paper), ``[F ‖ H]`` (``"feature_wise_concat"``) or ``F``
+    (``"none"``).
 
     Width overrides (``None`` = the preset): ``sa1_npoint``, ``sa2_npoint``, ``reg_npoint``, ``seg_hidden``,
     ``query_dim``, ``reg_hidden``, ``seg_dropout``, ``query_dropout``, ``reg_dropout``.
