@@ -131,3 +131,17 @@ def test_seg_warmup_ramps_every_term_but_seg(compose_train, train_dataset) -> No
     module = build_module(cfg, camera=None)
     assert module.seg_warmup_steps == 40 and module.hparams["loss"]["seg_warmup_steps"] == 40
     assert build_module(compose_train(f"data.root={train_dataset}"), camera=None).seg_warmup_steps == 0
+
+
+def test_seg_warmup_applies_in_training_mode_only(compose_train, train_dataset, monkeypatch) -> None:
+    from ev2hands.losses.lossset import LossOutput
+
+    cfg = compose_train(f"data.root={train_dataset}", "loss.seg_warmup_steps=10")
+    module = build_module(cfg, camera=None)
+    weighted = {"seg": torch.tensor(2.0), "joints": torch.tensor(10.0)}
+    fixed = LossOutput(total=torch.tensor(12.0), terms=dict(weighted), weighted=weighted)
+    monkeypatch.setattr(module.loss_set, "forward", lambda outputs, batch: fixed)
+    module.train()
+    assert module._losses({}, {})[0].item() == pytest.approx(2.0)  # step 0: segmentation only
+    module.eval()
+    assert module._losses({}, {})[0].item() == pytest.approx(12.0)  # validation: never ramped

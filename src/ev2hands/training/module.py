@@ -155,16 +155,16 @@ class Ev2HandsModule(L.LightningModule):
         return self.net(events)
 
     def _losses(self, outputs: dict[str, torch.Tensor], batch: dict[str, Any]) -> tuple[torch.Tensor, dict]:
+        """Total and unweighted terms; in training mode with the segmentation warm-up applied."""
         result = self.loss_set(outputs, batch)
-        return result.total, dict(result.terms)
+        total = result.total
+        if self.training and self.seg_warmup_steps > 0 and result.weighted:
+            total = seg_warmup_total(result.weighted, int(self.global_step), self.seg_warmup_steps)
+        return total, dict(result.terms)
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor | None:
         outputs = self.net(batch["events"])
-        result = self.loss_set(outputs, batch)
-        terms = dict(result.terms)
-        total = result.total
-        if self.seg_warmup_steps > 0 and result.weighted:
-            total = seg_warmup_total(result.weighted, int(self.global_step), self.seg_warmup_steps)
+        total, terms = self._losses(outputs, batch)
         if not torch.isfinite(total):
             self._stop_on_nonfinite(total, terms)
             return None
