@@ -12,6 +12,7 @@ defaults:
   - augment: default   # raw-event + geometric augmentation of the train split (conf/augment/)
   - model: small
   - attention: feature_wise
+  - rotation: axis_angle
   - seg: supervised
   - ial: enabled
   - loss: synthetic

@@ -4,13 +4,15 @@ net:
   size: small
   in_channels: ${representation.channels}
   attention: ${attention.name}
-  rotation: axis_angle      # axis_angle | rot6d (continuous 6D rotation output)
+  rotation: ${rotation.name}  # conf/rotation: axis_angle (paper) | rot6d (continuous 6D rotation output)
   num_pca_comps: 6
   presence: true
+  hand_model_path: null     # MANO_*.pkl folder | standin | null (EV2HANDS_MANO_DIR or the stand-in); the dataset's
 optimizer:
   name: adam                # adam | adamw
   lr: 1.0e-3
   weight_decay: 0.0
+  finetune_lr: 1.0e-4       # finetune=real's lr at this size (docs/training.md, "Fine-tuning learning rate")
 scheduler:
   name: cosine              # none | cosine (to 5% of lr over trainer.max_steps) | step
   warmup_steps: 50

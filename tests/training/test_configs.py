@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 from hydra.utils import instantiate
 
 from ev2hands.paths import CONF_DIR
@@ -71,3 +72,76 @@ def test_unknown_preset_lists_the_presets(tmp_path: Path) -> None:
     for preset in PRESETS:
         assert preset in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_default_loss_leaves_beta_unbiased_and_paper_literal_keeps_the_papers(compose_train, train_dataset):
+    """loss=synthetic (default) is the paper's set with λβ = 0; loss=paper_literal keeps λβ = 25
+    (benchmarks/bench_beta_bias.py: β at 0.29× GT with it)."""
+    from omegaconf import OmegaConf
+
+    from ev2hands.losses import LossSet
+
+    default = OmegaConf.to_container(compose_train(f"data.root={train_dataset}").loss, resolve=True)
+    literal = OmegaConf.to_container(
+        compose_train(f"data.root={train_dataset}", "loss=paper_literal").loss, resolve=True
+    )
+    assert default["reg_shape"] == 0.0 and literal["reg_shape"] == 25.0
+    assert {k: v for k, v in default.items() if k != "reg_shape"} == {
+        k: v for k, v in literal.items() if k != "reg_shape"
+    }
+    assert literal["reg_pose"] == 0.025 and literal["weights"]["mano_shape"] == 10.0
+    paper = LossSet.synthetic()
+    literal.pop("seg_warmup_steps")  # the trainer's (Ev2HandsModule), not a LossSet argument
+    assert paper.terms["regularizer"].reg_shape == 25.0 and paper.weights == LossSet(**literal).weights
+
+
+@pytest.mark.parametrize("group", ["rotation=rot6d", "attention=feature_wise_concat"])
+def test_network_switches_reach_the_network(group, compose_train, train_dataset) -> None:
+    cfg = compose_train(f"data.root={train_dataset}", group)
+    module = build_module(cfg, camera=None)
+    key, value = group.split("=")
+    assert module.hparams["net"][key] == value and module.hparams["run"][key] == value
+    net = module.net
+    assert (net.rotation if key == "rotation" else net.attention_kind) == value
+    default = build_module(compose_train(f"data.root={train_dataset}"), camera=None)
+    assert default.hparams["net"]["rotation"] == "axis_angle"
+    assert default.hparams["net"]["attention"] == "feature_wise"
+
+
+def test_finetune_lr_is_the_papers_at_paper_scale(compose_train, real_root) -> None:
+    """finetune=real: 1e-4 at CPU scale (a tenth of its 1e-3 pre-training), the paper's 5e-5 at paper size."""
+    cpu = compose_train("+experiment=finetune_real", f"data.root={real_root}")
+    paper = compose_train("+experiment=finetune_real", "scale=paper", f"data.root={real_root}", fast=False)
+    assert cpu.model.optimizer.lr == pytest.approx(1e-4) and cpu.model.net.size == "small"
+    assert paper.model.optimizer.lr == pytest.approx(5e-5) and paper.model.net.size == "paper"
+    assert compose_train(f"data.root={real_root}").model.optimizer.lr == pytest.approx(1e-3)
+
+
+def test_seg_warmup_ramps_every_term_but_seg(compose_train, train_dataset) -> None:
+    from ev2hands.training.module import seg_warmup_total
+
+    weighted = {"seg": torch.tensor(2.0), "joints": torch.tensor(10.0), "presence": torch.tensor(1.0)}
+    assert seg_warmup_total(weighted, 0, 100).item() == pytest.approx(2.0)  # segmentation only
+    assert seg_warmup_total(weighted, 25, 100).item() == pytest.approx(2.0 + 0.25 * 11.0)
+    assert seg_warmup_total(weighted, 100, 100).item() == pytest.approx(13.0)
+    assert seg_warmup_total(weighted, 3, 0).item() == pytest.approx(13.0)  # off
+    no_seg = {k: v for k, v in weighted.items() if k != "seg"}
+    assert seg_warmup_total(no_seg, 0, 100).item() == pytest.approx(11.0)  # nothing to warm up: no ramp
+    cfg = compose_train(f"data.root={train_dataset}", "loss.seg_warmup_steps=40")
+    module = build_module(cfg, camera=None)
+    assert module.seg_warmup_steps == 40 and module.hparams["loss"]["seg_warmup_steps"] == 40
+    assert build_module(compose_train(f"data.root={train_dataset}"), camera=None).seg_warmup_steps == 0
+
+
+def test_seg_warmup_applies_in_training_mode_only(compose_train, train_dataset, monkeypatch) -> None:
+    from ev2hands.losses.lossset import LossOutput
+
+    cfg = compose_train(f"data.root={train_dataset}", "loss.seg_warmup_steps=10")
+    module = build_module(cfg, camera=None)
+    weighted = {"seg": torch.tensor(2.0), "joints": torch.tensor(10.0)}
+    fixed = LossOutput(total=torch.tensor(12.0), terms=dict(weighted), weighted=weighted)
+    monkeypatch.setattr(module.loss_set, "forward", lambda outputs, batch: fixed)
+    module.train()
+    assert module._losses({}, {})[0].item() == pytest.approx(2.0)  # step 0: segmentation only
+    module.eval()
+    assert module._losses({}, {})[0].item() == pytest.approx(12.0)  # validation: never ramped

@@ -16,7 +16,9 @@ from ev2hands.model.pointnet2 import ball_query_multi, farthest_point_sample, in
 
 __all__ = ["ATTENTIONS", "SIZES", "Ev2HandsNet", "FeatureWiseAttention", "NetSpec"]
 
-ATTENTIONS = ("feature_wise", "none")
+#: ``feature_wise``: the paper's regressors read ``H (B,N,d_s)`` (Eq. 3); ``feature_wise_concat``: they read
+#: ``[F ‖ H] (B,N,D+d_s)``, the event features with the hand's attention output appended; ``none``: ``F``.
+ATTENTIONS = ("feature_wise", "feature_wise_concat", "none")
 
 
 @dataclass(frozen=True)
@@ -167,7 +169,9 @@ class Ev2HandsNet(HandRegressionNet):
     ``x', y', t', p``, ``in_channels=4``). ``forward`` returns ``seg_logits (B,N,num_classes)``,
     ``global_orient (B,2,3)``, ``hand_pose (B,2,P)``, ``betas (B,2,10)``, ``transl (B,2,3)`` [m],
     ``presence_logit (B,2)`` (if ``presence``), ``joints (B,2,21,3)``, ``vertices (B,2,778,3)`` [m], hands
-    [left, right]; with ``rotation="rot6d"`` also ``rot6d (B,2,6)``.
+    [left, right]; with ``rotation="rot6d"`` also ``rot6d (B,2,6)``. ``attention`` (:data:`ATTENTIONS`): the
+    regressors read ``H`` (``"feature_wise"``, the paper), ``[F ‖ H]`` (``"feature_wise_concat"``) or ``F``
+    (``"none"``).
 
     Width overrides (``None`` = the preset): ``sa1_npoint``, ``sa2_npoint``, ``reg_npoint``, ``seg_hidden``,
     ``query_dim``, ``reg_hidden``, ``seg_dropout``, ``query_dropout``, ``reg_dropout``.
@@ -231,14 +235,14 @@ class Ev2HandsNet(HandRegressionNet):
         feat = self.fp1.out_channels
         self.feature_dim = feat
         self.seg_head = MLPHead(feat, [spec.seg_hidden], num_classes, dropout=spec.seg_dropout)
-        if attention == "feature_wise":
+        if attention in ("feature_wise", "feature_wise_concat"):
             # Per-point (k=1) query MLPs: the official k=3 conv runs along the random point order.
             self.query = nn.ModuleList(
                 MLPHead(feat, [spec.query_dim], feat, dropout=spec.query_dropout, final_bn=True)
                 for _ in range(2)
             )
             self.attention = FeatureWiseAttention()
-            reg_in = num_classes
+            reg_in = num_classes + (feat if attention == "feature_wise_concat" else 0)
         else:
             self.query = None
             self.attention = None
@@ -309,6 +313,8 @@ class Ev2HandsNet(HandRegressionNet):
                 hand_feats, _ = self.attention(self.query[hand](feats, fused=fused), seg_logits, feats)
             else:
                 hand_feats = feats
+            if self.attention_kind == "feature_wise_concat":
+                hand_feats = torch.cat([feats, hand_feats.to(feats.dtype)], dim=-1)  # [F ‖ H]
             raws.append(self.regressors[hand](xyz, hand_feats, reg_xyz, g_reg, fused=fused))
         out = self.decode(torch.stack(raws, 1))
         out["seg_logits"] = seg_logits

@@ -21,11 +21,76 @@ import torch
 
 from .evaluation import PredictionRecorder
 
-__all__ = ["Ev2HandsModule", "NonFiniteLossError"]
+__all__ = [
+    "Ev2HandsModule",
+    "HandModelMismatchError",
+    "NonFiniteLossError",
+    "check_dataset_hand_model",
+    "seg_warmup_total",
+]
 
 
 class NonFiniteLossError(RuntimeError):
     """The training loss became NaN or infinite; the run stopped and kept its last good checkpoint."""
+
+
+def seg_warmup_total(weighted: Mapping[str, torch.Tensor], step: int, warmup_steps: int) -> torch.Tensor:
+    """Training total of the weighted terms with a segmentation warm-up: for ``step < warmup_steps`` every
+    term but ``seg`` is scaled by ``step / warmup_steps`` (a linear ramp from 0), so the segmentation, and
+    with it the attention's keys, trains before the regression gradients reach it through the attention.
+    Without a ``seg`` term (LNES, ``seg=none``) or with ``warmup_steps <= 0`` it is the plain sum."""
+    values = dict(weighted)
+    if warmup_steps > 0 and step < warmup_steps and "seg" in values:
+        ramp = max(int(step), 0) / warmup_steps
+        values = {name: value if name == "seg" else value * ramp for name, value in values.items()}
+    total = None
+    for value in values.values():
+        total = value if total is None else total + value
+    assert total is not None
+    return total
+
+
+class HandModelMismatchError(ValueError):
+    """A synthetic dataset's GT was made with another hand model than the one the network decodes with."""
+
+
+def check_dataset_hand_model(net: torch.nn.Module, root: str | Path) -> None:
+    """Raise :class:`HandModelMismatchError` unless the dataset at ``root`` was generated with the hand model
+    ``net`` decodes with.
+
+    Compares the manifest's ``hand_model`` fields ``name`` (``"mano"`` or the stand-in's ``"standin-v1"``),
+    ``num_pca_comps`` and ``flat_hand_mean`` with the network's left hand layer; the message names the
+    manifest, the field and both values. A network without hand layers is not checked.
+    """
+    from ev2hands.data import load_manifest
+    from ev2hands.data.synthetic import MANIFEST_NAME
+
+    hands = getattr(net, "hand_models", None)
+    if hands is None or len(hands) == 0:
+        return
+    hand = hands[0]
+    path = Path(root) / MANIFEST_NAME
+    recorded = load_manifest(root).get("hand_model")
+    if not isinstance(recorded, Mapping) or "name" not in recorded:
+        raise HandModelMismatchError(
+            f"{path}: field 'hand_model.name' is missing: cannot tell which hand model made the GT "
+            f"(expected a mapping with name, num_pca_comps, flat_hand_mean; regenerate the dataset)"
+        )
+    ours = {
+        "name": str(hand.name),
+        "num_pca_comps": int(hand.num_pca_comps),
+        "flat_hand_mean": bool(hand.flat_hand_mean),
+    }
+    model_path = getattr(net, "hand_model_path", None)
+    for field, value in ours.items():
+        if field in recorded and recorded[field] != value:
+            raise HandModelMismatchError(
+                f"{path}: field 'hand_model.{field}' is {recorded[field]!r}, but the network's hand model "
+                f"has {field}={value!r} (model.net.hand_model_path={model_path!r})."
+                " The GT joints and MANO targets would not fit the network's hand layer: train with the "
+                "hand model the dataset was generated with (model.net.hand_model_path=DIR of MANO_*.pkl, or "
+                "'standin'; null follows EV2HANDS_MANO_DIR) or regenerate the dataset with this one."
+            )
 
 
 class Ev2HandsModule(L.LightningModule):
@@ -33,8 +98,10 @@ class Ev2HandsModule(L.LightningModule):
 
     Args:
         net: :func:`ev2hands.model.build_network` config (``name``, ``size``, ``in_channels``, ...).
-        loss: loss-set config (``mode`` synthetic|real, ``weights`` by term name, ``seg_class_weights``).
-        optimizer: ``name`` (adam|adamw), ``lr``, ``weight_decay``.
+        loss: loss-set config (``mode`` synthetic|real, ``weights`` by term name, ``seg_class_weights``, ...;
+            ``seg_warmup_steps`` is the trainer's own: :func:`seg_warmup_total`).
+        optimizer: ``name`` (adam|adamw), ``lr``, ``weight_decay`` (other keys, such as the config's
+            ``finetune_lr``, are kept in the hyper-parameters and not used here).
         scheduler: ``name`` none|cosine|step (+ ``warmup_steps``, ``step_size``, ``gamma``) or ``None``.
         representation: the input representation the network reads (stored for the tracker).
         camera: the training camera (``width``, ``height``, ``K``) or ``None``.
@@ -70,7 +137,12 @@ class Ev2HandsModule(L.LightningModule):
             }
         )
         self.net = build_network(dict(self.hparams["net"]))
-        self.loss_set = LossSet(**dict(self.hparams["loss"]))
+        loss_kwargs = dict(self.hparams["loss"])
+        #: Steps of the segmentation warm-up (:func:`seg_warmup_total`); 0: none (the paper).
+        self.seg_warmup_steps = int(loss_kwargs.pop("seg_warmup_steps", 0) or 0)
+        # The intersection loss's faces come from the network's hand model unless the loss names its own.
+        loss_kwargs.setdefault("hand_model_path", self.hparams["net"].get("hand_model_path"))
+        self.loss_set = LossSet(**loss_kwargs)
         self.recorders = {stage: PredictionRecorder() for stage in ("val", "test")}
         self.last_test: dict[str, Any] | None = None
         #: ``(2,21,3)`` metres: the mean-pose baseline's prediction; when set, validation also logs its
@@ -83,8 +155,12 @@ class Ev2HandsModule(L.LightningModule):
         return self.net(events)
 
     def _losses(self, outputs: dict[str, torch.Tensor], batch: dict[str, Any]) -> tuple[torch.Tensor, dict]:
+        """Total and unweighted terms; in training mode with the segmentation warm-up applied."""
         result = self.loss_set(outputs, batch)
-        return result.total, dict(result.terms)
+        total = result.total
+        if self.training and self.seg_warmup_steps > 0 and result.weighted:
+            total = seg_warmup_total(result.weighted, int(self.global_step), self.seg_warmup_steps)
+        return total, dict(result.terms)
 
     def training_step(self, batch: dict[str, Any], batch_idx: int) -> torch.Tensor | None:
         outputs = self.net(batch["events"])
