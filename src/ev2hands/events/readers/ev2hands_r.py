@@ -99,10 +99,25 @@ def _size(data: dict, camera: dict, width: int | None, height: int | None) -> tu
     return width or DEFAULT_WIDTH, height or DEFAULT_HEIGHT
 
 
+def _numeric_array(value: Any, source: str, field: str) -> np.ndarray:
+    """``value`` as an array, refusing anything but arrays and plain lists/tuples of numbers. What the
+    conversion can expand to is already bounded by the restricted unpickler (shared references counted
+    as often as they are reachable), so this never allocates more than the file can describe."""
+    if not isinstance(value, np.ndarray | list | tuple):
+        raise ValueError(f"{source}: field '{field}' must be a numeric array, got {type(value).__name__}")
+    try:
+        arr = np.asarray(value)
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"{source}: field '{field}' is not a rectangular numeric array ({err})") from err
+    if arr.dtype.kind not in "iufb":
+        raise ValueError(f"{source}: field '{field}' must be numeric, got dtype {arr.dtype}")
+    return arr
+
+
 def _events_from_dict(
     data: Any, source: str, width: int | None, height: int | None, out_of_bounds: str, sort: bool
 ) -> tuple[EventStream, np.ndarray, dict]:
-    events = np.asarray(_require(data, "events", source))
+    events = _numeric_array(_require(data, "events", source), source, "events")
     camera = _require(data, "camera", source)
     if events.ndim != 2 or events.shape[1] != 5:
         raise ValueError(
@@ -184,11 +199,12 @@ def read_ev2hands_r(
     source = str(path)
     data = load_pickle(path, trusted)
     stream, frame_index, camera = _events_from_dict(data, source, width, height, out_of_bounds, sort)
-    joints_mm = np.asarray(_require(data, "joints", source), dtype=np.float64)
+    joints_mm = _numeric_array(_require(data, "joints", source), source, "joints")
     if joints_mm.ndim != 4 or joints_mm.shape[1:] != (2, 21, 3):
         raise ValueError(
             f"{source}: field 'joints' must have shape (F, 2, 21, 3) in mm, got {joints_mm.shape}"
         )
+    joints_mm = joints_mm.astype(np.float64)
     K = np.asarray(_require(camera, "camera_matrix", source, " in 'camera'"), dtype=np.float64)
     if K.shape != (3, 3):
         raise ValueError(f"{source}: field 'camera.camera_matrix' must be 3x3, got shape {K.shape}")
