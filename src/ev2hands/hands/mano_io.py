@@ -98,6 +98,37 @@ def _chumpy_stub(module: str, name: str) -> type[_ChumpyStub] | None:
     return None
 
 
+#: Most elements a dense matrix of a key outside :data:`EXPECTED_SHAPES` may have (the largest MANO
+#: array, ``posedirs``, has 778·3·135 = 315,090; ``hands_coeffs`` 1554·45).
+MAX_OTHER_DENSE_ELEMENTS = 1 << 20
+
+
+def _densify(matrix: Any, key: str, path: Path) -> np.ndarray:
+    """A pickled sparse matrix as a dense array, after checking its declared shape against the MANO
+    format and its index arrays (scipy's dense conversion trusts both: a 200000² matrix asks for 298 GiB,
+    an out-of-range index writes outside the array)."""
+    shape = getattr(matrix, "_shape", None)
+    if not (isinstance(shape, tuple) and len(shape) == 2 and all(type(n) is int and n >= 0 for n in shape)):
+        raise ValueError(f"{path}: key {key!r} holds a sparse matrix with an invalid shape {shape!r:.60}")
+    expected = EXPECTED_SHAPES.get(key)
+    if expected is not None:
+        if len(expected) != 2 or any(e is not None and n != e for n, e in zip(shape, expected, strict=True)):
+            want = tuple("any" if e is None else e for e in expected)
+            raise ValueError(
+                f"{path}: key {key!r} holds a sparse matrix of shape {shape}, expected {want} (not densified)"
+            )
+    elif shape[0] * shape[1] > MAX_OTHER_DENSE_ELEMENTS:
+        raise ValueError(
+            f"{path}: key {key!r} holds a sparse matrix of shape {shape} ({shape[0] * shape[1]:,} elements); "
+            f"a MANO file holds no array beyond {MAX_OTHER_DENSE_ELEMENTS:,} elements (not densified)"
+        )
+    try:
+        matrix.check_format(full_check=True)
+        return np.asarray(matrix.toarray())
+    except Exception as exc:  # inconsistent index arrays, wrong dtypes
+        raise ValueError(f"{path}: key {key!r} holds an inconsistent sparse matrix ({exc})") from exc
+
+
 def _resolve(obj: Any, key: str, path: Path) -> Any:
     """Turn chumpy stubs and sparse matrices into numpy arrays (recursively)."""
     if isinstance(obj, _ChumpyStub):
@@ -105,13 +136,16 @@ def _resolve(obj: Any, key: str, path: Path) -> Any:
         if obj.chumpy_name == "Select" or {"a", "idxs"} <= state.keys():
             base = np.asarray(_resolve(state["a"], key, path))
             shape = state.get("preferred_shape")
-            picked = base.ravel()[np.asarray(state["idxs"], dtype=np.int64)]
-            return picked.reshape(tuple(shape)) if shape is not None else picked
+            try:
+                picked = base.ravel()[np.asarray(state["idxs"], dtype=np.int64)]
+                return picked.reshape(tuple(shape)) if shape is not None else picked
+            except (IndexError, ValueError, TypeError) as exc:
+                raise ValueError(f"{path}: key {key!r} holds an inconsistent chumpy Select ({exc})") from exc
         if "x" in state:
             return np.asarray(_resolve(state["x"], key, path))
         raise ValueError(f"{path}: key {key!r} holds an unsupported chumpy {obj.chumpy_name} object")
     if hasattr(obj, "toarray") and hasattr(obj, "tocsc"):
-        return np.asarray(obj.toarray())
+        return _densify(obj, key, path)
     return obj
 
 
