@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .representations import check_t_window
 from .stream import EventStream
 
 __all__ = [
@@ -30,10 +31,7 @@ NOISE_LABEL = 3
 
 def _window_of(events: EventStream, t_window: tuple[int, int] | None) -> tuple[int, int]:
     if t_window is not None:
-        t0, t1 = int(t_window[0]), int(t_window[1])
-        if t1 <= t0:
-            raise ValueError(f"t_window must satisfy t0 < t1, got {t_window}")
-        return t0, t1
+        return check_t_window(t_window)
     if not len(events):
         raise ValueError("t_window is needed for an empty window (its time span is unknown)")
     return int(events.t.min()), int(events.t.max()) + 1

@@ -19,6 +19,8 @@ from ._ec_kernels import NO_CLASS, digit_bits, ec_ragged, ec_sampled_pcg, ec_sam
 __all__ = [
     "NO_CLASS",
     "EventClouds",
+    "check_t_window",
+    "check_t_windows",
     "event_cloud",
     "event_clouds",
     "lnes",
@@ -127,6 +129,70 @@ def _check_events(
     return arrays["x"], arrays["y"], t_arr, p_arr, lab
 
 
+#: Largest |t| accepted for window bounds (µs), as for event timestamps: room for window arithmetic in int64.
+_TIME_LIMIT_US = 1 << 62
+
+
+def check_t_windows(t_windows: object, num_windows: int | None = None, name: str = "t_windows") -> np.ndarray:
+    """``(B, 2)`` int64 ``(t0, t1)`` µs window bounds: finite whole numbers, ``|t| < 2^62``, ``t0 < t1``.
+
+    Raises ``ValueError`` naming ``name`` and the first bad window (NaN and infinity included).
+    """
+    arr = np.asarray(t_windows)
+    if arr.dtype == np.bool_ or arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must hold (t0, t1) times in µs, got dtype {arr.dtype}")
+    if arr.ndim != 2 or arr.shape[1] != 2 or (num_windows is not None and len(arr) != num_windows):
+        want = f"({'B' if num_windows is None else num_windows}, 2)"
+        raise ValueError(f"{name} must have shape {want} (t0, t1) per window, got {arr.shape}")
+    if arr.dtype.kind == "f":
+        finite = np.isfinite(arr)
+        bad = ~finite | (np.where(finite, np.abs(arr), 0.0) >= _TIME_LIMIT_US)
+        bad |= np.where(finite, arr, 0.0) != np.round(np.where(finite, arr, 0.0))
+    elif arr.dtype.kind == "u":
+        bad = arr >= _TIME_LIMIT_US
+    else:
+        bad = (arr >= _TIME_LIMIT_US) | (arr <= -_TIME_LIMIT_US)
+    if bad.any():
+        row = int(np.flatnonzero(bad.any(axis=1))[0])
+        raise ValueError(
+            f"{name} must hold finite whole µs times with |t| < 2^62, got (t0, t1) = "
+            f"({arr[row, 0]}, {arr[row, 1]}) for window {row}"
+        )
+    out = arr.astype(np.int64)
+    empty = np.flatnonzero(out[:, 1] <= out[:, 0])
+    if len(empty):
+        row = int(empty[0])
+        raise ValueError(f"{name} must satisfy t0 < t1, got ({out[row, 0]}, {out[row, 1]}) for window {row}")
+    return out
+
+
+def check_t_window(t_window: object, name: str = "t_window") -> tuple[int, int]:
+    """One ``(t0, t1)`` µs window as ints (rules of :func:`check_t_windows`)."""
+    try:
+        pair = np.asarray(t_window)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{name} must be a (t0, t1) pair of times in µs, got {t_window!r}") from err
+    if pair.shape != (2,):
+        raise ValueError(f"{name} must be a (t0, t1) pair of times in µs, got {t_window!r}")
+    if pair.dtype.kind in "iuf" and pair.dtype != np.bool_:
+        finite = np.isfinite(pair) if pair.dtype.kind == "f" else np.ones(2, bool)
+        if not finite.all():
+            raise ValueError(f"{name} must hold finite times in µs, got {tuple(pair.tolist())}")
+    t0, t1 = check_t_windows(pair[None], 1, name)[0]
+    return int(t0), int(t1)
+
+
+def _check_whole(value: object, name: str, positive: bool = False) -> int:
+    """``value`` as an int: a finite whole number (positive if asked), else ``ValueError`` naming ``name``."""
+    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
+    if ok:
+        ok = bool(np.isfinite(value)) and float(value) == round(float(value)) and abs(value) < _TIME_LIMIT_US
+    if not ok or (positive and value <= 0):
+        what = "a positive integer" if positive else "a finite whole number"
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return int(value)
+
+
 def event_clouds(
     x: np.ndarray,
     y: np.ndarray,
@@ -214,9 +280,7 @@ def _clouds(
     if has_label and majority and len(lab) and int(lab.max()) > NO_CLASS:  # type: ignore[arg-type]
         raise ValueError(f"label_rule='majority' needs labels in 0..3, got max {int(lab.max())}")  # type: ignore[arg-type]
     if t_windows is not None:
-        tw = np.asarray(t_windows, np.int64)
-        if tw.shape != (len(starts), 2):
-            raise ValueError(f"t_windows must have shape ({len(starts)}, 2), got {tw.shape}")
+        tw = check_t_windows(t_windows, len(starts))
         t_lo, t_hi = np.ascontiguousarray(tw[:, 0]), np.ascontiguousarray(tw[:, 1])
     else:
         t_lo = t_hi = starts
@@ -283,7 +347,7 @@ def event_cloud(
     n = len(np.asarray(t))
     if n == 0:
         raise ValueError("event_cloud: the window holds no events (skip empty windows, e.g. skip_empty=True)")
-    tw = None if t_window is None else np.asarray([t_window], np.int64)
+    tw = None if t_window is None else np.asarray([check_t_window(t_window)], np.int64)
     res = _clouds(
         x,
         y,
@@ -343,7 +407,8 @@ def raw_points(
         idx = np.sort(np.concatenate([np.arange(n), rng.integers(0, n, size=m - n)]))
     ts = t_arr[idx]
     if t_window is not None:
-        t0, span = int(t_window[0]), float(int(t_window[1]) - int(t_window[0]))
+        t0, t1 = check_t_window(t_window)
+        span = float(t1 - t0)
     else:
         t0, span = int(t_arr.min()), float(int(t_arr.max()) - int(t_arr.min()))
     out = np.empty((m, 4), np.float32)
@@ -376,16 +441,15 @@ def lnes(
     input order (``np.maximum.at``). ``num_bins`` (e.g. 100 for 1 ms bins over 100 ms) quantises the value to
     ``floor(v * num_bins) / num_bins`` like EventHands' pre-binned training input.
     """
-    if int(window_us) != window_us or window_us <= 0:
-        raise ValueError(f"window_us must be a positive integer, got {window_us!r}")
-    if num_bins is not None and (int(num_bins) != num_bins or num_bins <= 0):
-        raise ValueError(f"num_bins must be a positive integer or None, got {num_bins!r}")
+    window_us = _check_whole(window_us, "window_us", positive=True)
+    if num_bins is not None:
+        num_bins = _check_whole(num_bins, "num_bins", positive=True)
     x, y, t_arr, p_arr, _ = _check_events(x, y, t, p, width, height, None)
     width, height = int(width), int(height)
     out = np.zeros((2, height, width), np.float32)
     if len(t_arr) == 0:
         return out
-    t_now = int(t_arr.max()) + 1 if t_now_us is None else int(t_now_us)
+    t_now = int(t_arr.max()) + 1 if t_now_us is None else _check_whole(t_now_us, "t_now_us")
     t_from = t_now - int(window_us)
     keep = (t_arr >= t_from) & (t_arr < t_now)
     if not keep.any():
