@@ -259,6 +259,13 @@ class SyntheticEventsDataset(WindowDataset):
                 f = h5py.File(path, "r", rdcc_nbytes=CHUNK_CACHE_BYTES)
             except OSError as err:
                 raise DatasetIntegrityError(f"{path}: cannot open the HDF5 shard ({err})") from err
+            from ev2hands.events.readers.hdf5_io import check_hdf5_self_contained
+
+            try:
+                check_hdf5_self_contained(f, path)  # no external/soft links, external or virtual data
+            except BaseException:
+                f.close()
+                raise
             handles = {f"events/{k}": f[f"events/{k}"] for k in EVENT_FIELDS}
             handles.update({f"gt/{k}": f[f"gt/{k}"] for k in GT_FIELDS})
             self._files[number] = handles

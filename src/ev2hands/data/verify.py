@@ -174,6 +174,8 @@ class _Shard:
 def _open(path: Path) -> Iterator[_Shard]:
     import h5py
 
+    from ev2hands.events.readers.hdf5_io import check_hdf5_self_contained
+
     try:
         f = h5py.File(path, "r")
     except OSError as err:
@@ -181,6 +183,7 @@ def _open(path: Path) -> Iterator[_Shard]:
             f"{path}: cannot open the HDF5 shard ({err}); it is truncated or corrupt — regenerate it"
         ) from err
     try:
+        check_hdf5_self_contained(f, path)  # no external/soft links, external or virtual data
         yield _Shard(f, path)
     finally:
         f.close()

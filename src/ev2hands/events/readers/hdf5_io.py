@@ -14,6 +14,14 @@ Accepted layouts, tried in this order (``group=`` forces the group holding the e
    (e.g. the official Ev2Hands-S ``event`` (N, 6) table: ``columns="xytp_l", time_unit="ns"``).
 
 Lazy reading slices the datasets block by block, so memory is one block.
+
+**Self-contained files only.** HDF5 can make a dataset read another file: external links
+(``h5py.ExternalLink``), external raw storage (``create_dataset(..., external=[...])``) and virtual
+datasets (``h5py.VirtualLayout``) all return the bytes of some other local file as if they were this
+file's events. Every HDF5 file the project reads (event files here, synthetic shards in
+:mod:`ev2hands.data`) is checked by :func:`check_hdf5_self_contained` on open: any external or soft link,
+externally stored or virtual dataset anywhere in the file is refused with :class:`UnsafeHDF5Error`
+naming the file and the object, before any data is read.
 """
 
 from __future__ import annotations
@@ -29,16 +37,85 @@ from ..stream import EventStream
 from ._common import atomic_write, infer_size
 from .numpy_io import FIELD_ALIASES, columns_from_plain, columns_to_stream
 
-__all__ = ["iter_hdf5_blocks", "read_hdf5", "write_hdf5"]
+__all__ = [
+    "MAX_HDF5_LINKS",
+    "UnsafeHDF5Error",
+    "check_hdf5_self_contained",
+    "iter_hdf5_blocks",
+    "read_hdf5",
+    "write_hdf5",
+]
+
+#: Most links (groups + datasets) a file may hold; event files and shards hold a few dozen.
+MAX_HDF5_LINKS = 100_000
+
+
+class UnsafeHDF5Error(ValueError):
+    """An HDF5 file would make the reader read another file (external/soft link, external or virtual data)."""
+
+
+def check_hdf5_self_contained(fh: Any, source: str | os.PathLike[str]) -> None:
+    """Refuse ``fh`` (an open ``h5py.File``) unless every object is reached by hard links and stored in it.
+
+    Walks every link of every group (``visititems_links``: links are inspected, never followed) and every
+    dataset (``Dataset.external``, ``Dataset.is_virtual``). Raises :class:`UnsafeHDF5Error` naming
+    ``source`` and the first offending object.
+    """
+    import h5py
+
+    count = 0
+
+    def refuse(name: str, what: str) -> UnsafeHDF5Error:
+        return UnsafeHDF5Error(
+            f"{source}: '{name}' {what}; HDF5 files are read only when self-contained (no external or soft "
+            "links, no external or virtual datasets), so nothing was read"
+        )
+
+    # Callbacks return the error (a non-None value stops the visit); raising inside h5py's callbacks
+    # leaves its lock in a broken state.
+    def check_link(name: str, link: Any) -> UnsafeHDF5Error | None:
+        nonlocal count
+        count += 1
+        if count > MAX_HDF5_LINKS:
+            return UnsafeHDF5Error(f"{source}: holds more than {MAX_HDF5_LINKS:,} links; not an event file")
+        if isinstance(link, h5py.ExternalLink):
+            return refuse(name, f"is an external link to {link.filename}:{link.path}")
+        if isinstance(link, h5py.SoftLink):
+            return refuse(name, f"is a soft link to {link.path}")
+        if not isinstance(link, h5py.HardLink):
+            return refuse(name, f"is a link of unknown kind ({type(link).__name__})")
+        return None
+
+    def check_object(name: str, obj: Any) -> UnsafeHDF5Error | None:
+        if isinstance(obj, h5py.Dataset):
+            if obj.is_virtual:
+                sources = sorted({vds.file_name for vds in obj.virtual_sources()})
+                return refuse(name, f"is a virtual dataset reading {sources[:3]}")
+            if obj.external:
+                return refuse(name, f"is stored in external file(s) {[e[0] for e in obj.external][:3]}")
+        return None
+
+    try:
+        found = fh.visititems_links(check_link) or fh.visititems(check_object)
+    except (OSError, RuntimeError, KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"{source}: corrupt HDF5 structure ({type(err).__name__}: {err})") from err
+    if found is not None:
+        raise found
 
 
 def _open(path: Path) -> Any:
     import h5py
 
     try:
-        return h5py.File(path, "r")
+        fh = h5py.File(path, "r")
     except OSError as err:
         raise ValueError(f"{path}: not a readable HDF5 file ({err})") from err
+    try:
+        check_hdf5_self_contained(fh, path)
+    except BaseException:
+        fh.close()
+        raise
+    return fh
 
 
 def _size_from_attrs(*objects: Any) -> tuple[int | None, int | None]:
