@@ -10,6 +10,10 @@ defaults:
 
 seed: 0
 num_batches: 2
+# null: the data config's own checks (synthetic: data.verify, default quick) and only num_batches batches
+# read; full: scan every value of every split first (x/y within the sensor, t >= 0 and sorted, p, labels,
+# GT; synthetic also sha256) — the output says what was checked, any error exits 1; none: indexing only.
+verify: null
 
 hydra:
   output_subdir: null

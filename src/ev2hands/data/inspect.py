@@ -30,6 +30,9 @@ def describe_datamodule(datamodule: Any, num_batches: int = 1, stage: str = "fit
     loaders = {"train": datamodule.train_dataloader, "val": datamodule.val_dataloader}
     for split, make_loader in loaders.items():
         loader = make_loader()
+        if not hasattr(loader, "dataset"):  # a split with no data (an empty list, which Lightning skips)
+            summary["splits"][split] = 0
+            continue
         summary["splits"][split] = len(loader.dataset)
         if split == "train":
             for index, batch in enumerate(loader):

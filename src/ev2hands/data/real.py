@@ -37,6 +37,7 @@ __all__ = [
     "find_recordings",
     "load_recording",
     "parse_recording_name",
+    "scan_recording",
     "select_recordings",
 ]
 
@@ -178,6 +179,80 @@ def load_recording(path: str | os.PathLike[str], undistort: bool = True) -> Reco
     name, subject = parse_recording_name(path)
     dist = np.zeros(0) if dist is None else np.asarray(dist, dtype=np.float64).ravel()
     return Recording(name, subject, path, stream, frame_t, joints, present, K, dist)
+
+
+#: What :func:`scan_recording` checks, as the data CLI reports it.
+SCAN_CHECKS = (
+    "every event: 0 <= x < width, 0 <= y < height (raw sensor coordinates, before undistortion), t >= 0 and "
+    "non-decreasing, p in {0, 1} (pickles) or {-1, +1}, frame_index in 0..F-1 (pickles); "
+    "every GT frame: joints finite or marked absent"
+)
+
+
+def _scan_pickle(path: Path) -> tuple[int, int]:
+    from ev2hands.events.readers.ev2hands_r import DEFAULT_HEIGHT, DEFAULT_WIDTH, load_pickle
+
+    data = load_pickle(path)
+    rec = _load_pickle_recording(path, undistort=False)  # structure, dtypes and NaN checks of the reader
+    events = np.asarray(data["events"])
+    camera = data.get("camera") if isinstance(data.get("camera"), dict) else {}
+    width = int(data.get("width", camera.get("width", DEFAULT_WIDTH)))
+    height = int(data.get("height", camera.get("height", DEFAULT_HEIGHT)))
+    num_frames = len(rec[2])
+    for column, name, low, high in ((0, "x", 0, width - 1), (1, "y", 0, height - 1), (4, "frame_index", 0,
+                                    num_frames - 1), (2, "t", 0, None)):  # fmt: skip
+        values = events[:, column]
+        bad = np.flatnonzero((values < low) | (values > high if high is not None else False))
+        if len(bad):
+            want = f"{low}..{high}" if high is not None else f">= {low}"
+            raise ValueError(
+                f"{path}: field 'events[:, {column}]' ({name}) holds {values[bad[0]]} at event "
+                f"{int(bad[0])}, expected {want}"
+            )
+    steps_back = np.flatnonzero(np.diff(events[:, 2]) < 0)
+    if len(steps_back):
+        raise ValueError(
+            f"{path}: field 'events[:, 2]' (t) steps backwards at event {int(steps_back[0]) + 1}"
+        )
+    bad_p = np.flatnonzero((events[:, 3] != 0) & (events[:, 3] != 1))
+    if len(bad_p):
+        raise ValueError(
+            f"{path}: field 'events[:, 3]' (p) holds {events[bad_p[0], 3]} at event {int(bad_p[0])}, "
+            "expected 0 (OFF) or 1 (ON)"
+        )
+    return len(events), num_frames
+
+
+def _scan_aedat4(path: Path) -> tuple[int, int]:
+    from ev2hands.events import read_events
+
+    stream = read_events(path, out_of_bounds="raise", sort=False)  # raises on out-of-sensor or unsorted
+    if len(stream) and int(stream.t[0]) < 0:
+        raise ValueError(f"{path}: field 't' holds {int(stream.t[0])} µs at event 0, expected t >= 0")
+    _, frame_t, _, _, _ = _load_aedat4_recording(path, undistort=False)
+    return len(stream), len(frame_t)
+
+
+def scan_recording(path: str | os.PathLike[str]) -> tuple[int, int]:
+    """Check every event and GT value of one recording (:data:`SCAN_CHECKS`) without repairing anything;
+    returns ``(num_events, num_frames)``. Raises ``ValueError`` naming the file, the field and the first bad
+    value (where reading for training would drop or re-sort events with a warning)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", EventReaderWarning)  # a repair the reader would make is an error here
+        try:
+            if suffix in (".pickle", ".pkl"):
+                counts = _scan_pickle(path)
+            elif suffix == ".aedat4":
+                counts = _scan_aedat4(path)
+            else:
+                raise ValueError(
+                    f"{path}: unsupported recording type {suffix!r}; expected {RECORDING_SUFFIXES}"
+                )
+        except EventReaderWarning as warning:
+            raise ValueError(f"{path}: {warning} (verify=full accepts no repairs)") from None
+    return counts
 
 
 class RealEventsDataset(WindowDataset):

@@ -12,7 +12,8 @@ Modes (``verify=`` of :class:`~ev2hands.data.synthetic.SyntheticEventsDataset` a
   generation (:mod:`ev2hands.synth.dataset.integrity`). Datasets generated before the summary existed fall
   back to the structural checks, with one :class:`DatasetIntegrityWarning` saying so.
 * ``"full"``: ``"quick"`` plus the shard's sha256 against the manifest and a scan of every event and GT
-  value: ``x < width``, ``y < height``, ``p`` in {-1, +1}, ``label`` in 0..3, GT finite where ``present``.
+  value: ``x < width``, ``y < height``, ``t >= 0`` (events and GT), ``p`` in {-1, +1}, ``label`` in 0..3,
+  GT finite where ``present``. ``python -m ev2hands.data verify=full`` runs it on every split.
 
 Every failure raises :class:`DatasetIntegrityError` (a ``ValueError``) naming the file and the field; HDF5
 errors are wrapped with the file name. Independently of the mode, every item read checks its own events
@@ -387,6 +388,9 @@ def _warn_no_summary(path: Path) -> None:
 
 def _scan_content(sh: _Shard, a: ShardArrays) -> None:
     n = len(a.t)
+    for name, times in (("events/t", a.t), ("gt/t", a.gt_t)):  # both are checked sorted: t[0] is the min
+        if len(times) and int(times[0]) < 0:
+            raise sh.fail(name, f"holds {int(times[0])} µs at index 0, expected times >= 0")
     for i0 in range(0, n, _SCAN_BLOCK):
         block = slice(i0, min(i0 + _SCAN_BLOCK, n))
         _check_values(
