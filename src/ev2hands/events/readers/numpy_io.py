@@ -145,9 +145,17 @@ def _declared_bytes(fh: Any, source: str) -> int:
     return int(np.prod(shape, dtype=object)) * dtype.itemsize
 
 
+#: Largest ratio of declared array bytes to file bytes accepted for a compressed ``.npz`` (real event data
+#: compresses below 10:1; deflate allows ~1032:1, so a 4 MB file could otherwise ask for 4 GB) …
+MAX_NPZ_EXPANSION = 100
+#: … above this floor of declared bytes (small files are always accepted).
+NPZ_EXPANSION_FLOOR_BYTES = 64 << 20
+
+
 def check_numpy_sizes(path: Path) -> None:
     """Compare every array header's declared size with the bytes the file (or zip member) really holds,
-    so a corrupt header gives an error instead of a giant allocation."""
+    so a corrupt header gives an error instead of a giant allocation; a compressed ``.npz`` may declare at
+    most :data:`MAX_NPZ_EXPANSION` times its file size (or :data:`NPZ_EXPANSION_FLOOR_BYTES`) in all."""
     source = str(path)
     if path.suffix.lower() != ".npz":
         with open(path, "rb") as fh:
@@ -163,6 +171,7 @@ def check_numpy_sizes(path: Path) -> None:
         archive = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError) as err:
         raise ValueError(f"{source}: not a readable numpy file ({err})") from err
+    total = 0
     with archive:
         for info in archive.infolist():
             if not info.filename.endswith(".npy"):
@@ -181,6 +190,14 @@ def check_numpy_sizes(path: Path) -> None:
                     f"{where}: the file is truncated or corrupt: the member's header declares {need:,} bytes "
                     f"of array data but the member holds {info.file_size - header:,}"
                 )
+            total += need
+    file_bytes = path.stat().st_size
+    if total > max(NPZ_EXPANSION_FLOOR_BYTES, MAX_NPZ_EXPANSION * file_bytes):
+        raise ValueError(
+            f"{source}: the archive's arrays declare {total:,} bytes in a {file_bytes:,}-byte file "
+            f"(more than {MAX_NPZ_EXPANSION}:1 compression; event data compresses far less) — refused "
+            "before decompressing"
+        )
 
 
 def _load_columns(
