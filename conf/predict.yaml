@@ -48,7 +48,8 @@ outputs:
 
 read:
   chunk_events: 262144     # events per lazily read chunk
-  options: {}              # reader options, e.g. {columns: xytp, time_unit: ns}
+  options:                 # reader options, e.g. {columns: xytp, time_unit: ns}
+    flip_y: false          # true: the file's y origin is the bottom row (jAER, EDAT24 DAVIS240C: row = 179 - y)
 
 hydra:
   job:

@@ -16,9 +16,15 @@ format         extensions            module                                 lazy
 
 Common options (every format): ``out_of_bounds="drop"|"raise"`` (events outside the sensor are dropped
 with an :class:`EventReaderWarning` giving the count, or raise), ``sort=True`` (backward timestamps are
-stably sorted with a warning; ``sort=False`` raises instead), ``width=``/``height=`` and
-``relative_time=False`` (``True`` subtracts the first event's timestamp). Everything else is a
-format option (see each module); an option the format does not take raises ``ValueError``.
+stably sorted with a warning; ``sort=False`` raises instead), ``width=``/``height=``,
+``relative_time=False`` (``True`` subtracts the first event's timestamp) and ``flip_y=False``.
+Everything else is a format option (see each module); an option the format does not take raises
+``ValueError``.
+
+**Pixel origin.** An :class:`EventStream` has its origin at the **top-left** pixel (``y = 0`` is the top
+row, as in images and OpenCV). Files with a bottom-left origin (jAER exports such as the EDAT24 DAVIS240C
+``.npy``: ``row = 179 - y``) are read with ``flip_y=True``, which maps ``y → height - 1 - y`` after the
+format's own reading (for npy/npz/HDF5/text, ``y_origin="bottom"`` does the same; do not combine them).
 """
 
 from __future__ import annotations
@@ -29,6 +35,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from ..stream import EventStream
 from ._common import EventReaderWarning, rechunk
@@ -161,23 +169,37 @@ def _shift(stream: EventStream, t0: int) -> EventStream:
     return EventStream(stream.x, stream.y, stream.t - t0, stream.p, stream.width, stream.height, stream.label)
 
 
+def _flip_y(stream: EventStream) -> EventStream:
+    """Bottom-left origin → top-left: ``y → height - 1 - y`` (order, times and labels unchanged)."""
+    y = (stream.height - 1 - stream.y.astype(np.int64)).astype(np.uint16)
+    return EventStream(stream.x, y, stream.t, stream.p, stream.width, stream.height, stream.label)
+
+
+def _check_flag(value: Any, name: str, path: Path) -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"{path}: {name} must be true or false, got {value!r}")
+    return bool(value)
+
+
 def read_events(
     path: str | os.PathLike[str],
     format: str | None = None,
     *,
     relative_time: bool = False,
+    flip_y: bool = False,
     **format_options: Any,
 ) -> EventStream:
     """Read a whole event file into an :class:`EventStream` (x, y uint16; t int64 µs; p int8 ±1).
 
     ``format`` defaults to the one implied by the extension (see the module docstring); ``relative_time``
-    subtracts the first event's timestamp; ``format_options`` go to the format's reader.
+    subtracts the first event's timestamp; ``flip_y`` reads a bottom-left-origin file (``y → height - 1 -
+    y``, module docstring); ``format_options`` go to the format's reader.
     """
     fmt, path = _prepare(path, format, format_options)
     stream = fmt.read(path, **format_options)
     if relative_time and len(stream):
         stream = _shift(stream, int(stream.t[0]))
-    return stream
+    return _flip_y(stream) if _check_flag(flip_y, "flip_y", path) else stream
 
 
 def iter_event_chunks(
@@ -187,6 +209,7 @@ def iter_event_chunks(
     chunk_events: int | None = None,
     chunk_us: int | None = None,
     relative_time: bool = False,
+    flip_y: bool = False,
     **format_options: Any,
 ) -> Iterator[EventStream]:
     """Yield the file's events lazily in temporal order, ``chunk_events`` events (the last chunk may be
@@ -194,8 +217,10 @@ def iter_event_chunks(
     empty time chunks are skipped). Memory is bounded by a chunk plus one read block for AEDAT4, EVT3, HDF5
     and ``.npy``; ``.npz``, text and pickles are loaded whole first. Concatenating the chunks gives
     :func:`read_events`' result for time-sorted files; a file whose timestamps step back across read blocks
-    raises ``ValueError`` (read it whole with :func:`read_events` to sort it)."""
+    raises ``ValueError`` (read it whole with :func:`read_events` to sort it). ``flip_y`` as in
+    :func:`read_events`."""
     fmt, path = _prepare(path, format, format_options, lazy=True)
+    flip = _check_flag(flip_y, "flip_y", path)
     if chunk_events is None and chunk_us is None:
         chunk_events = 1 << 20
     if fmt.blocks is not None and fmt.name != "npz":
@@ -207,7 +232,7 @@ def iter_event_chunks(
         if relative_time:
             t0 = int(chunk.t[0]) if t0 is None else t0
             chunk = _shift(chunk, t0)
-        yield chunk
+        yield _flip_y(chunk) if flip else chunk
 
 
 def write_events(path: str | os.PathLike[str], stream: EventStream, format: str | None = None) -> None:
