@@ -18,7 +18,10 @@ Allowed globals are not harmless by themselves, so what a pickle builds is bound
 
 * **the opcode stream** is scanned first (:mod:`pickletools`): at most :data:`MAX_OPCODES` opcodes, memo
   indices no larger than the number of opcodes before them (the C unpickler grows its memo table to the
-  largest index: a 9-byte ``LONG_BINPUT 2**31`` would take 32 GB), declared lengths within the file;
+  largest index: a 9-byte ``LONG_BINPUT 2**31`` would take 32 GB), declared lengths within the file, and
+  a shadow stack that sizes every tuple tree exactly (tuples are immutable): hashing a dict key or set
+  element walks its tuple tree, so nested shared tuples are a CPU bomb (10 levels of 10 references: 10¹⁰
+  steps from ~200 bytes); tuple trees and the total hashing work are bounded like the graph below;
 * **numpy objects are rebuilt by this module**, never by numpy's ``__setstate__`` (which trusts its state:
   a dtype field offset beyond the item size reads foreign memory, an object array state whose list is
   shorter than its shape crashes the interpreter). An array's bytes must match its declared shape and
@@ -26,7 +29,9 @@ Allowed globals are not harmless by themselves, so what a pickle builds is bound
   refused; structured dtypes are rebuilt from their field list (numpy checks the offsets);
 * **builtin constructors** are called through guards: no ``bytes(n)``/``bytearray(n)`` of more than
   :data:`MAX_CALL_BYTES`, no ``range`` longer than that, ``str()`` only of text/bytes (``str`` of a shared
-  nested list would expand it);
+  nested list would expand it), no argument expanding beyond the graph bound below (``set()`` of shared
+  tuples hashes them whole), ``tuple()`` of at most :data:`MAX_CALLED_TUPLE` elements (picklers write
+  tuples as opcodes, which the scan sizes);
 * **the loaded graph** is walked once: shared references are counted as often as they are reachable (what
   ``np.asarray``, ``repr`` or a copy would expand them to), arrays by their element count, text by its
   length. The total may exceed the file's byte count only by :data:`EXPANSION_ALLOWANCE`
@@ -295,12 +300,20 @@ def _check_call_arg(name: str, value: Any) -> None:
         raise _Refusal(f"{name}() of a {type(value).__name__}")
 
 
-def _guarded_builtin(name: str) -> Callable[..., Any]:
+#: Largest ``tuple(x)`` a pickle may call (picklers write tuples as opcodes, whose hashing cost the opcode
+#: scan bounds; a called ``tuple`` escapes that count, so it may only be tiny).
+MAX_CALLED_TUPLE = 16
+
+
+def _guarded_builtin(name: str, limit: int) -> Callable[..., Any]:
     real = getattr(builtins, name)
+    if name == "tuple":
+        limit = MAX_CALLED_TUPLE
 
     def call(*args: Any) -> Any:
         for arg in args:
             _check_call_arg(name, arg)
+            _expanded_weight(arg, limit)  # tuple()/set()/dict() of a shared graph would hash/copy it whole
         if name == "str" and args and not isinstance(args[0], str | bytes | bytearray):
             raise _Refusal(f"str() of a {type(args[0]).__name__} (only text and bytes)", size=False)
         out = real(*args)
@@ -327,6 +340,7 @@ def _codecs_encode(text: Any, encoding: Any = "utf-8", errors: Any = "strict") -
 def _ordered_dict(*args: Any) -> collections.OrderedDict:
     for arg in args:
         _check_call_arg("OrderedDict", arg)
+        _expanded_weight(arg, MAX_CALL_BYTES)
     return collections.OrderedDict(*args)
 
 
@@ -344,11 +358,10 @@ for _prefix in ("numpy.core", "numpy._core"):
     _GLOBALS[(f"{_prefix}.multiarray", "_reconstruct")] = lambda: _reconstruct
     _GLOBALS[(f"{_prefix}.multiarray", "scalar")] = lambda: _scalar
     _GLOBALS[(f"{_prefix}.numeric", "_frombuffer")] = lambda: _frombuffer
-_GUARDED = {name: _guarded_builtin(name) for name in _BUILTIN_NAMES}
-for _module in ("builtins", "__builtin__"):
-    for _name in _BUILTIN_NAMES:
-        _GLOBALS[(_module, _name)] = lambda n=_name: _GUARDED[n]
-ALLOWED_GLOBALS: frozenset[tuple[str, str]] = frozenset(_GLOBALS)
+_BUILTINS = {(module, name): name for module in ("builtins", "__builtin__") for name in _BUILTIN_NAMES}
+#: Every ``(module, name)`` pair any restricted unpickle may resolve (builtins are bound per file, with
+#: its expansion limit).
+ALLOWED_GLOBALS: frozenset[tuple[str, str]] = frozenset(_GLOBALS) | frozenset(_BUILTINS)
 
 
 def _reconstructor(cls: Any, base: Any, state: Any) -> Any:
@@ -370,11 +383,107 @@ RECONSTRUCTOR_GLOBALS: dict[tuple[str, str], Any] = {
 # --- the opcode scan and the graph check ------------------------------------------------------------------
 
 _PUT_OPS = frozenset({"PUT", "BINPUT", "LONG_BINPUT"})
+_GET_OPS = frozenset({"GET", "BINGET", "LONG_BINGET"})
+_TUPLE_OPS = frozenset({"EMPTY_TUPLE", "TUPLE", "TUPLE1", "TUPLE2", "TUPLE3"})
+_KEEP_FIRST_OPS = frozenset({"APPEND", "APPENDS", "SETITEM", "SETITEMS", "ADDITEMS", "BUILD"})
 
 
-def _scan(data: bytes, source: str) -> None:
-    """Walk the opcodes without building anything: bounded count, sane memo indices, lengths in the file."""
+class _ShadowStack:
+    """The unpickler's stack with one number per item instead of the object: the size of its tuple tree
+    (shared references counted as often as they are reachable; any other item counts 1). Tuples are
+    immutable, so this is exact before anything is built: hashing a tuple (a dict key, a set element)
+    costs its tree size, which shared references make exponential in the file size."""
+
+    def __init__(self, source: str, limit: int) -> None:
+        self.source = source
+        self.limit = limit
+        self.items: list[int] = []
+        self.marks: list[int] = []
+        self.memo: dict[int, int] = {}
+        self.hash_work = 0
+
+    def refuse(self, what: str) -> PickleSizeError:
+        return PickleSizeError(f"{self.source}: {what} — refused before unpickling")
+
+    def corrupt(self, name: str) -> ValueError:
+        return ValueError(
+            f"{self.source}: cannot unpickle the file (corrupt pickle: {name} on a short stack)"
+        )
+
+    def step(self, name: str, arg: Any, before: list[Any]) -> None:
+        items = self.items
+        if name == "MARK":
+            self.marks.append(len(items))
+        elif name in _GET_OPS:
+            items.append(self.memo.get(int(arg), 1))
+        elif name in _PUT_OPS or name == "MEMOIZE":
+            if not items:
+                raise self.corrupt(name)
+            self.memo[int(arg) if name != "MEMOIZE" else len(self.memo)] = items[-1]
+        elif name == "DUP":
+            items.append(items[-1] if items else 1)
+        elif name == "POP" and self.marks and len(items) == self.marks[-1]:
+            self.marks.pop()  # POP with nothing above the mark drops the mark
+        else:
+            self._generic(name, before)
+
+    def _generic(self, name: str, before: list[Any]) -> None:
+        items = self.items
+        sliced: list[int] = []
+        below = len(before)
+        if pickletools.markobject in before:
+            if not self.marks:
+                raise self.corrupt(name)
+            start = self.marks.pop()
+            sliced, items[start:] = items[start:], []
+            below = before.index(pickletools.markobject)
+        if len(items) < below:
+            raise self.corrupt(name)
+        popped = items[len(items) - below :] if below else []
+        del items[len(items) - below :]
+        keys: list[int] = []
+        if name == "SETITEM":
+            keys = popped[1:2]
+        elif name in ("SETITEMS", "DICT"):
+            keys = sliced[0::2]
+        elif name in ("ADDITEMS", "FROZENSET"):
+            keys = sliced
+        if keys:
+            self.hash_work += sum(keys)
+            if self.hash_work > self.limit:
+                raise self.refuse(
+                    f"dict keys / set elements would take more than {self.limit:,} steps to hash (nested "
+                    "shared tuples)"
+                )
+        op = _OPCODES[name]
+        if name in _TUPLE_OPS:
+            weight = 1 + sum(popped) + sum(sliced)
+            if weight > self.limit:
+                raise self.refuse(f"nested shared tuples expand to more than {self.limit:,} elements")
+            items.append(weight)
+        elif name in _KEEP_FIRST_OPS and popped:
+            items.append(popped[0])
+        else:
+            items.extend([1] * len(op.stack_after))
+
+
+_OPCODES = {op.name: op for op in pickletools.opcodes}
+#: Opcodes that only push one new non-tuple item.
+_PUSH_ONE = frozenset(
+    op.name
+    for op in pickletools.opcodes
+    if not op.stack_before
+    and len(op.stack_after) == 1
+    and op.stack_after[0] is not pickletools.markobject
+    and op.name not in _GET_OPS | _TUPLE_OPS
+)
+
+
+def _scan(data: bytes, source: str, limit: int) -> None:
+    """Walk the opcodes without building anything: bounded count, sane memo indices, lengths in the file,
+    bounded tuple trees and hashing work (:class:`_ShadowStack`)."""
     count = 0
+    shadow = _ShadowStack(source, limit)
     try:
         for count, (op, arg, _pos) in enumerate(pickletools.genops(data), 1):
             if count > MAX_OPCODES:
@@ -382,18 +491,78 @@ def _scan(data: bytes, source: str) -> None:
                     f"{source}: the pickle holds more than {MAX_OPCODES:,} opcodes; event and MANO pickles "
                     "store arrays as bytes — refused before unpickling"
                 )
-            if op.name in _PUT_OPS and int(arg) >= count:
+            name = op.name
+            if name in _PUSH_ONE:  # the common case (numbers, strings, empty containers, globals)
+                shadow.items.append(1)
+                continue
+            if name in _PUT_OPS and int(arg) >= count:
                 raise PickleSizeError(
                     f"{source}: memo index {arg} at opcode {count} (a pickler numbers its memo from 0; a "
                     "large index makes the unpickler allocate a table that size) — refused before unpickling"
                 )
+            shadow.step(name, arg, op.stack_before)
     except UnsafePickleError:
         raise
     except Exception as err:  # pickletools raises ValueError for truncated or unknown opcodes
+        if isinstance(err, ValueError) and str(err).startswith(source):
+            raise
         raise ValueError(f"{source}: cannot unpickle the file (corrupt pickle: {err})") from err
 
 
+def _expanded_weight(obj: Any, limit: int) -> int:
+    """Elements ``obj`` expands to (containers walked with shared references counted each time; arrays by
+    size, text by length), stopping with :class:`_Refusal` beyond ``limit``. Cycles count once."""
+    sizes: dict[int, int] = {}
+    keep: list[Any] = []
+
+    def leaf(item: Any) -> int | None:
+        if isinstance(item, list | tuple | dict | set | frozenset):
+            return None
+        if isinstance(item, (*_TEXT_TYPES, range)):
+            return max(1, len(item))
+        if isinstance(item, np.ndarray):
+            return max(1, item.size)
+        return 1
+
+    first = leaf(obj)
+    if first is not None:
+        return first
+    stack: list[list[Any]] = [[obj, iter(_container_items(obj)), 1]]
+    sizes[id(obj)] = 1  # in progress: a cycle counts once (the load walk refuses cycles)
+    while stack:
+        frame = stack[-1]
+        child = next(frame[1], _END)
+        if child is _END:
+            stack.pop()
+            sizes[id(frame[0])] = frame[2]
+            if stack:
+                stack[-1][2] += frame[2]
+                if stack[-1][2] > limit:
+                    raise _Refusal(f"an argument expands to more than {limit:,} elements")
+            continue
+        weight = leaf(child)
+        if weight is None:
+            weight = sizes.get(id(child))
+        if weight is None:
+            sizes[id(child)] = 1
+            keep.append(child)
+            stack.append([child, iter(_container_items(child)), 1])
+            continue
+        frame[2] += weight
+        if frame[2] > limit:
+            raise _Refusal(f"an argument expands to more than {limit:,} elements")
+    return sizes[id(obj)]
+
+
+_END = object()
+
+
+def _container_items(obj: Any) -> Any:
+    return itertools.chain.from_iterable(obj.items()) if isinstance(obj, dict) else obj
+
+
 _SCALAR_TYPES = frozenset({int, float, complex, bool, type(None), slice, np.dtype})
+_FAST_SCALARS = frozenset({int, float, bool, type(None), str})
 _TEXT_TYPES = (str, bytes, bytearray)
 
 
@@ -496,6 +665,16 @@ class _Walk:
                 parent[4] += frame[4]
                 self.check(parent[4])
                 continue
+            n = len(kids)
+            while i < n and type(kids[i]) in _FAST_SCALARS:  # numbers and text need no bookkeeping
+                kid = kids[i]
+                results.append(kid)
+                frame[4] += (len(kid) or 1) if type(kid) is str else 1
+                i += 1
+            frame[2] = i
+            if i == n:
+                self.check(frame[4])
+                continue
             frame[2] = i + 1
             kid = self.unwrap(kids[i])
             known = self.leaf(kid)
@@ -530,11 +709,13 @@ class _RestrictedUnpickler(pickle.Unpickler):
         extra: Mapping[tuple[str, str], Any],
         resolve: Callable[[str, str], Any | None] | None,
         encoding: str,
+        limit: int,
     ) -> None:
         super().__init__(file, encoding=encoding)
         self.source = source
         self.extra = extra
         self.resolve = resolve
+        self.builtins = {name: _guarded_builtin(name, limit) for name in _BUILTIN_NAMES}
 
     def _refuse(self, module: str, name: str, why: str) -> UnsafePickleError:
         return UnsafePickleError(
@@ -546,6 +727,8 @@ class _RestrictedUnpickler(pickle.Unpickler):
         if "." in name or not name.isidentifier():
             raise self._refuse(module, name, "dotted or malformed names are never resolved")
         key = (module, name)
+        if key in _BUILTINS:
+            return self.builtins[name]
         if key in _GLOBALS:
             return _GLOBALS[key]()
         if key in self.extra:
@@ -577,8 +760,11 @@ def restricted_loads(
     """
     if not data:
         raise ValueError(f"{source}: empty file (0 bytes), expected a pickle")
-    _scan(data, source)
-    unpickler = _RestrictedUnpickler(io.BytesIO(data), source, dict(extra_globals or {}), resolve, encoding)
+    limit = 2 * len(data) + EXPANSION_ALLOWANCE
+    _scan(data, source, limit)
+    unpickler = _RestrictedUnpickler(
+        io.BytesIO(data), source, dict(extra_globals or {}), resolve, encoding, limit
+    )
     try:
         loaded = unpickler.load()
     except UnsafePickleError:
@@ -591,7 +777,7 @@ def restricted_loads(
     except Exception as err:  # corrupt pickles raise many different types
         raise ValueError(f"{source}: cannot unpickle the file ({type(err).__name__}: {err})") from err
     try:
-        return _Walk(source, 2 * len(data) + EXPANSION_ALLOWANCE).run(loaded)
+        return _Walk(source, limit).run(loaded)
     except UnsafePickleError:
         raise
     except _Refusal as err:

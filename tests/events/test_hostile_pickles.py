@@ -174,3 +174,50 @@ def test_shared_references_within_the_allowance_still_load() -> None:
         assert out["arrays"][0].dtype == np.dtype(">i4") and out["arrays"][1].flags.f_contiguous
         assert out["t"].dtype == np.dtype("M8[us]") and out["u"][0] == "ab"
         assert out["arrays"][0].flags.writeable
+
+
+def _shared_tuple(levels: int = 10, fanout: int = 10) -> tuple:
+    inner: tuple = (0,) * fanout
+    for _ in range(levels - 1):
+        inner = (inner,) * fanout
+    return inner
+
+
+def _body(obj: object) -> bytes:
+    """The opcodes that push ``obj`` (no PROTO, no STOP); pickling a tuple never hashes it."""
+    return pickle.dumps(obj, protocol=2)[2:-1]
+
+
+@pytest.mark.parametrize(
+    ("build", "message"),
+    [  # built from opcodes: a Python dict or set holding the key would itself hash it for minutes
+        (
+            lambda: b"\x80\x02}" + _body(_shared_tuple()) + b"K\x01s.",
+            r"nested shared tuples expand to more than",
+        ),
+        (
+            lambda: b"\x80\x04(" + _body(_shared_tuple()) + b"\x91.",
+            r"nested shared tuples expand to more than",
+        ),
+        (
+            lambda: pickle.dumps({(i, _shared_tuple(6)): i for i in range(5)}, protocol=2),
+            r"dict keys / set elements would take more than",
+        ),
+    ],
+)
+def test_tuple_hash_bombs_are_refused_before_unpickling(build, message: str) -> None:
+    # hashing a tuple walks its whole tree: 10 levels of 10 shared references is 10**10 steps (minutes
+    # of CPU for a ~200-byte file); the opcode scan counts tuple trees exactly, before anything is built
+    data = build()
+    assert len(data) < 2_000
+    with pytest.raises(PickleSizeError, match=r"h.pkl: " + message):
+        restricted_loads(data, "h.pkl")
+
+
+def test_called_tuple_and_set_constructors_are_bounded() -> None:
+    inner = b"]" + b"(" + b"K\x00" * 17 + b"e"  # a list of 17 zeros
+    with pytest.raises(
+        PickleSizeError, match=r"t.pkl: refused: an argument expands to more than 16 elements"
+    ):
+        restricted_loads(b"\x80\x02c__builtin__\ntuple\n" + inner + b"\x85R.", "t.pkl")
+    assert restricted_loads(pickle.dumps({(1, 2), (3, 4)}, protocol=2), "ok.pkl") == {(1, 2), (3, 4)}
