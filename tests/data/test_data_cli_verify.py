@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import h5py
+import pytest
 
 from .conftest import ShardSpec, make_real_pickle, write_dataset
 
@@ -93,3 +94,25 @@ def test_real_recording_out_of_sensor_is_dropped_by_default_and_refused_by_full(
 def test_bad_verify_value_exits_1() -> None:
     result = _cli("verify=thorough")
     assert result.returncode == 1 and "verify must be quick, full or none" in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("column", "index", "value", "message"),
+    [
+        (3, 10, 2.0, r"field 'events\[:, 3\]' \(p\) holds 2.0 at event 10, expected 0 \(OFF\) or 1 \(ON\)"),
+        (2, 0, -5.0, r"field 'events\[:, 2\]' \(t\) holds -5.0 at event 0, expected >= 0"),
+        (2, 500, 0.0, r"verify=full accepts no repairs"),  # a backward step the reader would re-sort
+        (4, 20, 999.0, r"verify=full accepts no repairs"),  # frame_index outside the GT
+    ],
+)
+def test_scan_recording_names_file_field_and_event(tmp_path: Path, column: int, index: int, value: float,
+                                                   message: str) -> None:  # fmt: skip
+    from ev2hands.data.real import scan_recording
+
+    path = tmp_path / "subject_1_event.pickle"
+    data = make_real_pickle(path, seed=1, num_frames=8)
+    assert scan_recording(path) == (len(data["events"]), 8)
+    data["events"][index, column] = value
+    path.write_bytes(pickle.dumps(data, protocol=2))
+    with pytest.raises(ValueError, match=rf"subject_1_event.pickle: .*{message}"):
+        scan_recording(path)
