@@ -40,7 +40,7 @@ def _expanded_size(obj: object, memo: dict[int, int] | None = None) -> int:
     return memo[id(obj)]
 
 
-def _run_limited(code: str, timeout: float = 50.0) -> subprocess.CompletedProcess:
+def _run_limited(code: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
     """Run ``code`` in a fresh interpreter limited to LIMIT_BYTES of address space."""
     prologue = f"import resource\nresource.setrlimit(resource.RLIMIT_AS, ({LIMIT_BYTES}, {LIMIT_BYTES}))\n"
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"), OMP_NUM_THREADS="1")

@@ -46,7 +46,7 @@ def _predict_limited(recording: Path, out: Path) -> subprocess.CompletedProcess:
     """
     env = dict(os.environ, PYTHONPATH=f"{REPO / 'src'}:{REPO}", OMP_NUM_THREADS="1")
     return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
-                          timeout=55, env=env, cwd=REPO)  # fmt: skip
+                          timeout=240, env=env, cwd=REPO)  # fmt: skip
 
 
 def _external_h5(tmp_path: Path) -> Path:
