@@ -1,11 +1,14 @@
 # python -m ev2hands.predict input=<recording> ckpt_path=<ckpt> output_dir=<dir> [camera=davis240]
+#   [input.flip_y=true]  (a file whose y origin is the bottom row; input=FILE then reads as input.path=FILE)
 # Tracks both hands at every window step (default 2 ms windows every 1 ms, Ev2Hands-R rule); see
 # docs/tracking.md.
 defaults:
   - camera: from_file
   - _self_
 
-input: ???
+input:                   # the recording: input=FILE, or input.path=FILE with the reader settings below
+  path: ???
+  flip_y: false           # true: the file's y origin is the bottom row (jAER / EDAT24 DAVIS240C: row = 179 - y)
 ckpt_path: ???
 output_dir: predict_output
 device: cpu
@@ -51,8 +54,7 @@ outputs:
 
 read:
   chunk_events: 262144     # events per lazily read chunk
-  options:                 # reader options, e.g. {columns: xytp, time_unit: ns}
-    flip_y: false          # true: the file's y origin is the bottom row (jAER, EDAT24 DAVIS240C: row = 179 - y)
+  options: {}              # reader options, e.g. {columns: xytp, time_unit: ns}
 
 hydra:
   job:

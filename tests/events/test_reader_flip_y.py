@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 
 from ev2hands.events.readers import iter_event_chunks, read_events, write_events
 from ev2hands.events.stream import EventStream
@@ -58,10 +59,36 @@ def test_edat24_davis240c_recording_reads_top_left(real_events_dir: Path) -> Non
     np.testing.assert_array_equal(stream.x, raw[0])
 
 
-def test_predict_config_passes_flip_y_to_the_reader() -> None:
+def test_predict_input_flip_y_reaches_the_reader() -> None:
+    from ev2hands.predict.cli import input_overrides, recording_source
+
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         default = compose(config_name="predict", overrides=["input=x.npy", "ckpt_path=x"])
         flipped = compose(
-            config_name="predict", overrides=["input=x.npy", "ckpt_path=x", "read.options.flip_y=true"]
+            config_name="predict",
+            overrides=input_overrides(["input.flip_y=true", "input=x.npy", "ckpt_path=x"]),
         )
-    assert default.read.options.flip_y is False and flipped.read.options.flip_y is True
+    assert recording_source(OmegaConf.to_container(default)["input"]) == ("x.npy", {})
+    assert recording_source(OmegaConf.to_container(flipped)["input"]) == ("x.npy", {"flip_y": True})
+    assert input_overrides(["input=a b.npy", "ckpt_path=x"]) == ["input=a b.npy", "ckpt_path=x"]
+
+
+def test_predict_run_hands_flip_y_and_the_path_to_track_recording(monkeypatch: pytest.MonkeyPatch) -> None:
+    import ev2hands.predict.api as api
+    from ev2hands.predict.cli import input_overrides, run
+
+    calls: list[tuple[str, dict]] = []
+
+    class _Result:
+        def summary(self) -> str:
+            return "ok"
+
+    def fake_track(path: str, *args: object, read_options: dict, **kwargs: object) -> _Result:
+        calls.append((path, read_options))
+        return _Result()
+
+    monkeypatch.setattr(api, "track_recording", fake_track)
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        for overrides in (["input=r.npy"], ["input=r.npy", "input.flip_y=true"]):
+            run(compose(config_name="predict", overrides=input_overrides([*overrides, "ckpt_path=c"])))
+    assert calls == [("r.npy", {}), ("r.npy", {"flip_y": True})]

@@ -9,7 +9,27 @@ from omegaconf import DictConfig, OmegaConf
 
 from ev2hands.paths import CONF_DIR
 
-__all__ = ["main", "run"]
+__all__ = ["input_overrides", "main", "recording_source", "run"]
+
+
+def input_overrides(argv: list[str]) -> list[str]:
+    """Command-line overrides with ``input=FILE`` read as ``input.path=FILE`` when ``input.<key>=`` is given.
+
+    ``input`` is a node (``path``, ``flip_y``) that ``input=FILE`` replaces by the bare path; with a reader
+    setting beside it (``input=FILE input.flip_y=true``, in any order) both must land in the node.
+    """
+    if not any(arg.startswith("input.") for arg in argv):
+        return list(argv)
+    return [f"input.path={arg[len('input=') :]}" if arg.startswith("input=") else arg for arg in argv]
+
+
+def recording_source(value: Any) -> tuple[str, dict[str, Any]]:
+    """``(path, reader options)`` of the ``input`` setting: a path, or ``{path, flip_y}``."""
+    if isinstance(value, str):
+        return value, {}
+    if not isinstance(value, dict) or not isinstance(value.get("path"), str):
+        raise ValueError(f"input: expected a recording path or {{path, flip_y}}, got {value!r}")
+    return value["path"], ({"flip_y": True} if value.get("flip_y") else {})
 
 
 def run(cfg: DictConfig) -> Any:
@@ -23,8 +43,9 @@ def run(cfg: DictConfig) -> Any:
         torch.set_num_threads(int(c["threads"]))
     win, out = c["window"], c["outputs"]
     camera = {k: v for k, v in (c.get("camera") or {}).items() if k != "name" and v is not None}
+    path, input_options = recording_source(c["input"])
     result = track_recording(
-        c["input"],
+        path,
         c["ckpt_path"],
         c["output_dir"],
         camera=camera or None,
@@ -37,7 +58,7 @@ def run(cfg: DictConfig) -> Any:
         max_video_frames=out["max_video_frames"],
         progress=c["progress"],
         chunk_events=c["read"]["chunk_events"],
-        read_options=c["read"]["options"],
+        read_options={**(c["read"]["options"] or {}), **input_options},
         dense_table=bool(out.get("dense_table", False)),
         tracker_options={
             "window_us": win["window_us"],
