@@ -32,31 +32,21 @@ def _png(fig: Any) -> bytes:
 
 def pck_figure(curves: Sequence[tuple[str, np.ndarray]], title: str) -> bytes:
     """PNG bytes: one PCK curve per run over 0..max_mm mm, AUC (official normalisation) in the legend."""
-    from ev2hands.metrics import auc_from_curve
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 4.4), constrained_layout=True)
-    for name, curve in curves:
-        ax.plot(np.arange(len(curve)), curve, label=f"{name} (AUC {auc_from_curve(curve):.3f})")
-    if not curves:
-        ax.text(0.5, 0.5, "no test_predictions.npz", ha="center", va="center", transform=ax.transAxes)
-    ax.set(title=title, xlabel="threshold (mm)", ylabel="fraction of joints", ylim=(0, 1.0))
-    ax.grid(alpha=0.3)
-    if curves:
-        ax.legend(fontsize=7, loc="lower right")
-    return _png(fig)
+    return mean_pck_figure([(name, curve, np.zeros_like(curve), 1) for name, curve in curves], title)
 
 
 def mean_pck_figure(curves: Sequence[tuple[str, np.ndarray, np.ndarray, int]], title: str) -> bytes:
     """PNG bytes: per experiment its mean PCK curve over seeds with a ±1 standard deviation band; the
-    legend gives the number of seeds and the mean curve's AUC (official normalisation)."""
+    legend gives the number of seeds (when more than one) and the mean curve's AUC (official
+    normalisation)."""
     from ev2hands.metrics import auc_from_curve
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.8, 4.6), constrained_layout=True)
-    x = np.arange(len(curves[0][1])) if curves else np.zeros(0)
     for label, mean, std, n in curves:
-        (line,) = ax.plot(x, mean, label=f"{label} (n={n}, AUC {auc_from_curve(mean):.3f})")
+        x = np.arange(len(mean))
+        seeds = f"n={n}, " if n > 1 else ""
+        (line,) = ax.plot(x, mean, label=f"{label} ({seeds}AUC {auc_from_curve(mean):.3f})")
         if n > 1:
             ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.18, linewidth=0)
     if not curves:
