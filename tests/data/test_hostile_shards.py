@@ -54,3 +54,23 @@ def test_shard_swapped_after_open_is_refused_when_items_open_it(tmp_path: Path) 
         dataset[0]
     shutil.copy(backup, root / "train-00000.h5")
     assert np.isfinite(dataset[0]["events"].numpy()).all()  # the refused handle was closed, not cached
+
+
+def test_every_other_shard_reader_refuses_an_external_shard(tmp_path: Path) -> None:
+    """The preview, the distinct-pose count, the events statistics' camera read and predict's intrinsics
+    lookup open shards too: each refuses the external-storage shard before reading from it."""
+    from ev2hands.predict.api import recording_intrinsics
+    from ev2hands.synth.dataset.poses import root_relative_poses
+    from ev2hands.synth.dataset.preview import shard_timeline
+
+    root = write_dataset(tmp_path / "ds", {"train": [ShardSpec(seed=1)]})
+    shard = root / "train-00000.h5"
+    _externalise_x(shard, tmp_path)
+    match = r"train-00000.h5: 'events/x' is stored in external file"
+    for read in (
+        lambda: shard_timeline(shard, 0),
+        lambda: root_relative_poses(root),
+        lambda: recording_intrinsics(shard),
+    ):
+        with pytest.raises(UnsafeHDF5Error, match=match):
+            read()

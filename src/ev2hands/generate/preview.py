@@ -21,6 +21,8 @@ def check_shard(path: Path) -> Path:
 
     import h5py
 
+    from ev2hands._hdf5 import check_hdf5_self_contained
+
     def shards_of(manifest: Path) -> list[str]:
         try:
             splits = json.loads(manifest.read_text()).get("splits", {})
@@ -42,6 +44,7 @@ def check_shard(path: Path) -> Path:
         raise FileNotFoundError(f"{path}: no such shard file")
     try:
         with h5py.File(path, "r") as f:
+            check_hdf5_self_contained(f, path)
             missing = [name for name in ("events/t", "gt/t", "sequences/event_offset") if name not in f]
     except OSError as exc:
         raise ValueError(f"{path}: not an HDF5 shard ({exc})") from exc

@@ -80,6 +80,8 @@ class TrackOutputs:
 def recording_intrinsics(path: str | os.PathLike[str]) -> np.ndarray | None:
     """Intrinsics ``K (3,3)`` stored in a recording, if any: ev2hands shards (``camera/K``), ``.npz`` with a
     ``K`` array; None otherwise (Ev2Hands-R pickles are handled by :func:`track_recording`)."""
+    from ev2hands._hdf5 import UnsafeHDF5Error, check_hdf5_self_contained
+
     path = Path(path)
     suffix = path.suffix.lower()
     try:
@@ -87,12 +89,15 @@ def recording_intrinsics(path: str | os.PathLike[str]) -> np.ndarray | None:
             import h5py
 
             with h5py.File(path, "r") as fh:
+                check_hdf5_self_contained(fh, path)
                 if "camera/K" in fh:
                     return np.asarray(fh["camera/K"][()], np.float64)
         elif suffix == ".npz":
             with np.load(path, allow_pickle=False) as z:
                 if "K" in z.files:
                     return np.asarray(z["K"], np.float64)
+    except UnsafeHDF5Error:
+        raise
     except Exception:
         return None  # the reader reports unreadable files with a clear message
     return None
@@ -359,6 +364,7 @@ def synthetic_test_recording(
     dataset into ``<output_dir>/recording.h5`` (x, y, t, p + ``camera/K``) and return it with its GT."""
     import h5py
 
+    from ev2hands._hdf5 import check_hdf5_self_contained
     from ev2hands.events.readers import write_events
     from ev2hands.events.stream import EventStream
 
@@ -375,6 +381,7 @@ def synthetic_test_recording(
     remaining = int(sequence)
     for shard in shards:
         with h5py.File(root / shard, "r") as fh:
+            check_hdf5_self_contained(fh, root / shard)
             ev_off = fh["sequences/event_offset"][()]
             gt_off = fh["sequences/gt_offset"][()]
             if remaining >= len(ev_off) - 1:

@@ -338,9 +338,12 @@ def _read_shard_sequences(shard: Path, action_index: int | None) -> tuple[list[n
     """Events of every sequence of one shard (optionally one action), times made local to each sequence."""
     import h5py
 
+    from ev2hands._hdf5 import check_hdf5_self_contained
+
     parts = []
     try:
         with h5py.File(shard, "r") as f:
+            check_hdf5_self_contained(f, shard)
             cam = f["camera"]
             width, height = int(cam.attrs["width"]), int(cam.attrs["height"])
             offsets = f["sequences/event_offset"][()]

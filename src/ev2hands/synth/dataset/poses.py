@@ -49,12 +49,15 @@ def root_relative_poses(
     targets of the split's windows (module docstring), shards in sorted file order."""
     import h5py
 
+    from ev2hands._hdf5 import check_hdf5_self_contained
+
     files = sorted(Path(root).glob(f"{split}-*.h5"))
     if not files:
         raise ValueError(f"{root}: no {split}-*.h5 shards")
     out: list[list[np.ndarray]] = [[], []]
     for path in files:
         with h5py.File(path, "r") as f:
+            check_hdf5_self_contained(f, path)
             joints = f["gt/joints"][()]
             present = f["gt/present"][()].astype(bool)
             gt_t = f["gt/t"][()]

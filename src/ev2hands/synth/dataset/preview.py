@@ -47,9 +47,12 @@ def _load_shard(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     import h5py
     from omegaconf import OmegaConf
 
+    from ev2hands._hdf5 import check_hdf5_self_contained
+
     if not path.is_file():
         raise ValueError(f"shard {path} does not exist")
     with h5py.File(path, "r") as f:
+        check_hdf5_self_contained(f, path)
         cfg = OmegaConf.to_container(OmegaConf.create(str(f.attrs["config"])), resolve=True)
         seqs = {k: v[:] for k, v in f["sequences"].items() if isinstance(v, h5py.Dataset)}
     assert isinstance(cfg, dict)
@@ -86,6 +89,8 @@ def preview_frame(
     """(H, 4W, 3) uint8 panel: RGB | events by polarity | events by label | label map."""
     import h5py
 
+    from ev2hands._hdf5 import check_hdf5_self_contained
+
     path = Path(shard)
     _, seqs = _load_shard(path)
     num = len(seqs["action"])
@@ -98,6 +103,7 @@ def preview_frame(
     render, camera = render_at(path, sequence, t_local)
     t_abs = int(seqs["t_start_us"][sequence]) + t_local
     with h5py.File(path, "r") as f:
+        check_hdf5_self_contained(f, path)
         lo, hi = int(seqs["event_offset"][sequence]), int(seqs["event_offset"][sequence + 1])
         t = f["events/t"][lo:hi]
         a, b = np.searchsorted(t, [t_abs - round(window_ms * 1e3), t_abs], side="right")
