@@ -1,13 +1,18 @@
 # @package _global_
 # The CPU demo (make demo): the full model (EC + attention + L_seg + IAL) at small size on the quick set,
-# 2,200 steps, ~12-14 minutes on 2 cores. A CPU-scale schedule (docs/training.md, "The CPU demo"):
+# 2,200 steps or 12 minutes on 2 cores, whichever comes first. A CPU-scale schedule (docs/training.md, "The CPU demo"):
 # * windows of 2,048 consecutive events (the official Ev2Hands-S windowing): 2 ms windows of a slow
 #   moment hold almost no hand events (a third of them < 100);
 # * validation on 400 windows spread over the whole val split, with the mean-pose baseline logged beside;
 # * the joint terms lead (the root-relative one most) and the MANO parameter terms are off: at this step
 #   count the parameter l2 terms (λ_MANO = 10) pull the outputs to the parameters' means and the network
 #   stays below the mean-pose baseline (measured in docs/benchmarks.md).
+# * no augmentation: with the default one (±180° roll, ±10° tilt, mirror, raw-event noise) the demo network
+#   was at val R-AUC 0.226 against the mean pose's 0.409 after 600 steps (fresh clone, this quick set,
+#   docs/training.md): a 12-minute CPU run cannot learn the rolled rotations; training for the world (the
+#   pretrained model, the study) keeps augment=default.
 defaults:
+  - override /augment: none
   - override /representation: ec
   - override /attention: feature_wise
   - override /seg: supervised
@@ -33,6 +38,6 @@ loss:
     mano_transl: 0.0
 trainer:
   max_steps: 2200
-  max_time: "00:00:14:00"   # a guard for slower machines: stop, then test the best validation checkpoint
+  max_time: "00:00:12:00"   # make demo in <= 20 min with its data generation: stop, then test the best checkpoint
   val_check_interval: 300
   limit_val_batches: 1.0
