@@ -17,7 +17,7 @@ Prints the processor, the threads, the steps and samples/s, then test R-AUC / RR
 plain PointNet, of the mean-pose baseline and, with ``--compare RUN/metrics.json`` (the demo's
 ``demo_output/quickstart/metrics.json``), of the quickstart model.
 
-Run: ``.venv/bin/python benchmarks/bench_plain_pointnet.py --data data/synthetic/quick --minutes 10
+Run: ``.venv/bin/python benchmarks/bench_plain_pointnet.py --data data/synthetic/demo --minutes 10
 --compare demo_output/quickstart/metrics.json [--out plain_pointnet.json]``.
 """
 
@@ -130,7 +130,7 @@ def test(net: PlainPointNet, datamodule: SyntheticEventsDataModule, mean_joints:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--data", type=Path, default=Path("data/synthetic/quick"))
+    parser.add_argument("--data", type=Path, default=Path("data/synthetic/demo"))
     parser.add_argument("--minutes", type=float, default=10.0, help="training wall-clock budget")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--batch", type=int, default=16)

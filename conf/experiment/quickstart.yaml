@@ -20,7 +20,7 @@ defaults:
 name: quickstart
 tags: [quickstart]
 data:
-  root: ${paths.data_dir}/synthetic/quick
+  root: ${paths.data_dir}/synthetic/demo   # size=demo (conf/size/demo.yaml: why not size=quick)
   batch_size: 16
   window: count
   count: 2048

@@ -2,7 +2,7 @@
 
 1. Draws the embedded stand-in hands (not MANO) in a few poses, exports their meshes, and simulates a short
    two-hand clip (RGB | events | labels).
-2. Generates the ``quick`` synthetic dataset if it is missing (two shard processes in parallel).
+2. Generates the ``demo`` synthetic dataset (``size=demo``) if it is missing (two shard processes at once).
 3. Trains ``+experiment=quickstart`` (the full model at CPU size), tests it on the best validation
    checkpoint and writes ``<out>/quickstart/`` with ``model.ckpt``, ``metrics.json``,
    ``test_predictions.npz`` and ``pck_curves.png``.
@@ -189,13 +189,13 @@ def _run(command: list[str], what: str) -> None:
         raise SystemExit(f"demo: {what} failed (exit {result.returncode}); the command is printed above")
 
 
-def ensure_dataset(root: Path, size: str = "quick", jobs: int = 2) -> Path:
+def ensure_dataset(root: Path, size: str = "demo", jobs: int = 2) -> Path:
     """Generate the ``size`` synthetic dataset into ``root`` unless its manifest exists."""
     if (root / "manifest.json").is_file():
         print(f"dataset: {root} (already generated)")
         return root
     generate = [sys.executable, "-m", "ev2hands.generate", f"size={size}", f"output_dir={root}"]
-    if jobs > 1 and size == "quick":  # the quick plan has 6 shards: run them in parallel, then merge
+    if jobs > 1 and size in ("demo", "quick"):  # 6 shards each: run them in parallel, then merge
         shards = ["-m", *generate[3:], "shard=range(0,6)", "hydra/launcher=joblib",
                   f"hydra.launcher.n_jobs={jobs}", f"hydra.sweep.dir={root}/.generate_multirun"]  # fmt: skip
         _run([*generate[:3], *shards], "generating the dataset shards")
@@ -258,7 +258,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m ev2hands.demo", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("demo_output"), help="output folder")
     parser.add_argument(
-        "--data", type=Path, default=Path("data/synthetic/quick"), help="quick dataset folder"
+        "--data", type=Path, default=Path("data/synthetic/demo"), help="demo dataset folder (size=demo)"
     )
     parser.add_argument(
         "--action", default="clap", help=f"action of the simulated clip: {', '.join(ACTIONS)}"
@@ -298,7 +298,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     data_root = ensure_dataset(args.data, jobs=args.jobs)
     run_dir = args.out / "quickstart"
     metrics = train_quickstart(run_dir, data_root, args.overrides)
-    print("\nquickstart (small Ev2Hands network, EC + attention + L_seg + IAL) on the quick test split:")
+    print("\nquickstart (small Ev2Hands network, EC + attention + L_seg + IAL) on the size=demo test split:")
     print(format_comparison(metrics))
     verdict = (
         "learned: beats the mean-pose baseline" if learned(metrics) else "did NOT beat the mean-pose baseline"

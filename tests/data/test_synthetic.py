@@ -383,3 +383,16 @@ def test_indexing_several_shards_shows_a_progress_bar(tiny_dataset: Path, capsys
     assert "indexing train windows" in capsys.readouterr().err
     SyntheticEventsDataset(tiny_dataset, "train", show_progress=False)
     assert "indexing" not in capsys.readouterr().err
+
+
+def test_generate_command_names_the_size_of_a_size_named_folder(tmp_path: Path) -> None:
+    from ev2hands.data.synthetic import generate_command
+
+    assert (
+        generate_command(tmp_path / "demo")
+        == f"python -m ev2hands.generate size=demo output_dir={tmp_path / 'demo'}"
+    )
+    assert generate_command(tmp_path / "mine").startswith("python -m ev2hands.generate size=quick ")
+    assert generate_command(tmp_path / "demo", size="tiny").startswith(
+        "python -m ev2hands.generate size=tiny "
+    )

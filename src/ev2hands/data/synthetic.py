@@ -53,8 +53,14 @@ class DatasetNotFoundError(FileNotFoundError):
     """The dataset folder or its ``manifest.json`` does not exist."""
 
 
-def generate_command(root: str | os.PathLike[str], size: str = "quick") -> str:
-    """The command that writes a synthetic dataset into ``root``."""
+def generate_command(root: str | os.PathLike[str], size: str | None = None) -> str:
+    """The command that writes a synthetic dataset into ``root``: ``size`` defaults to the folder's name
+    when that names a size (``data/synthetic/demo`` → ``size=demo``), else ``quick``."""
+    if size is None:
+        from ev2hands.paths import CONF_DIR
+
+        name = Path(root).name
+        size = name if name.isidentifier() and (CONF_DIR / "size" / f"{name}.yaml").is_file() else "quick"
     return f"python -m ev2hands.generate size={size} output_dir={Path(root)}"
 
 
