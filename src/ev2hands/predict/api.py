@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from .agreement import AgreementAccumulator
 from .camera import CameraSpec, camera_from_config
 from .outputs import (
     PredictionAccumulator,
@@ -31,6 +32,9 @@ from .tracker import STAGES, Tracker, training_camera_spec
 __all__ = [
     "SyntheticRecording",
     "TrackOutputs",
+    "agreement_line",
+    "checkpoint_label",
+    "guessed_intrinsics_line",
     "recording_intrinsics",
     "synthetic_test_recording",
     "track_recording",
@@ -58,23 +62,84 @@ class TrackOutputs:
     realtime_factor: float = 0.0  # recording seconds processed per wall second
     timings: dict[str, float] = field(default_factory=dict)
     num_dropped_events: int = 0
+    model: str = ""  # the checkpoint used: path and short sha256
+    intrinsics: str = ""  # where the recording's intrinsics came from: config | file | guessed
+    recording_camera: dict[str, Any] = field(default_factory=dict)  # width, height, K of the recording
+    agreement: dict[str, Any] = field(default_factory=dict)  # label-free agreement (predict.agreement)
 
     def summary(self) -> str:
         """A short human-readable summary (printed by the CLI)."""
         gaps = f", {self.num_gap_steps} in no-data spans" if self.num_gap_steps else ""
-        lines = [
+        lines = [f"model: {self.model}"] if self.model else []
+        if self.intrinsics == "guessed" and self.recording_camera:
+            lines.append(guessed_intrinsics_line(self.recording_camera))
+        lines += [
             f"tracked {self.num_steps} steps ({self.num_valid} with data{gaps}) in {self.wall_s:.1f} s: "
             f"{self.windows_per_s:,.0f} windows/s, real-time factor {self.realtime_factor:.2f}",
             f"hands present: left {self.present_rate[0]:.1%}, right {self.present_rate[1]:.1%} "
             "of steps with data",
-            f"predictions: {self.predictions}",
         ]
+        if self.agreement:
+            lines.append(agreement_line(self.agreement))
+        lines.append(f"predictions: {self.predictions}")
         for name in ("table", "meshes", "video"):
             if getattr(self, name) is not None:
                 lines.append(f"{name}: {getattr(self, name)}")
         total = sum(self.timings.values()) or 1.0
         lines.append("stages: " + ", ".join(f"{k} {v / total:.0%}" for k, v in self.timings.items()))
         return "\n".join(lines)
+
+
+def guessed_intrinsics_line(camera: dict[str, Any]) -> str:
+    """The one line that says the intrinsics were guessed and how to give them."""
+    K = np.asarray(camera["K"], np.float64)
+    return (
+        f"camera intrinsics GUESSED for this {camera['width']}x{camera['height']} recording (same vertical "
+        f"field of view as the training camera: fx = fy = {K[0, 0]:.1f} px, cx = {K[0, 2]:.1f}, "
+        f"cy = {K[1, 2]:.1f}); give the calibrated ones with +camera.fx=.. +camera.fy=.. +camera.cx=.. "
+        "+camera.cy=.. or camera.K=[[fx,0,cx],[0,fy,cy],[0,0,1]] (docs/tracking.md)"
+    )
+
+
+def agreement_line(agreement: dict[str, Any]) -> str:
+    """One summary line of the label-free agreement (``ev2hands.predict.agreement``)."""
+    a = agreement
+    if not a.get("present_steps"):
+        return "agreement (label-free): no valid step with a present hand"
+    return (
+        f"agreement (label-free): density lift {a['lift_mean']:.2f} (median {a['lift_median']:.2f}) vs "
+        f"constant {a['constant_lift_mean']:.2f} (median {a['constant_lift_median']:.2f}) = "
+        f"{a['lift_vs_constant']:.2f}x over {a['measured_steps']} steps; wild {a['wild_pct']:.1f}% of "
+        f"{a['present_steps']} steps with a hand"
+    )
+
+
+def _intrinsics_source(camera: dict[str, Any] | CameraSpec | None, file_K: np.ndarray | None) -> str:
+    """``config`` (camera K or fx/fy/cx/cy given), ``file`` (stored in the recording) or ``guessed``
+    (the same-vertical-FoV rule, or the training camera's for a recording of its size)."""
+    if isinstance(camera, CameraSpec):
+        return "config"
+    cfg = dict(camera or {})
+    if cfg.get("K") is not None or all(cfg.get(k) is not None for k in ("fx", "fy", "cx", "cy")):
+        return "config"
+    return "file" if file_K is not None else "guessed"
+
+
+def checkpoint_label(path: str | os.PathLike[str]) -> str:
+    """``<path> (sha256 <first 12 hex digits>)``, naming the shipped model as such."""
+    import hashlib
+
+    from ev2hands.pretrained import pretrained_checkpoint
+
+    path = Path(path)
+    if not path.is_file():
+        return str(path)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+    try:
+        shipped = path.resolve() == pretrained_checkpoint()
+    except FileNotFoundError:
+        shipped = False
+    return f"{path} ({'the shipped pretrained model, ' if shipped else ''}sha256 {digest})"
 
 
 def recording_intrinsics(path: str | os.PathLike[str]) -> np.ndarray | None:
@@ -170,6 +235,7 @@ def track_recording(
     read_options: dict[str, Any] | None = None,
     tracker_options: dict[str, Any] | None = None,
     dense_table: bool = False,
+    agreement: bool = True,
 ) -> TrackOutputs:
     """Track an event recording and write ``<output_dir>/predictions.npz`` (+ table, meshes, video).
 
@@ -186,6 +252,8 @@ def track_recording(
             per video second (0.1 = 10× slow motion) at ``video_fps``; at most ``max_video_frames``.
         gt: optional ground truth ``{"t_us" (G,), "joints" (G,2,21,3) m, "present" (G,2)}`` for the video.
         tracker_options: keyword arguments of :class:`Tracker` (window rule, smoothing, batch size, ...).
+        agreement: measure the label-free agreement of :mod:`ev2hands.predict.agreement` (density lift of
+            the present hands' boxes vs a constant prediction's, wild steps) into ``summary.json``.
 
     Nothing is written unless the whole recording was tracked (each file appears atomically at the end).
     The files form one set: ``completion.json`` (run id, each file's size and sha256) is removed before the
@@ -212,11 +280,13 @@ def track_recording(
         tracker = Tracker.from_checkpoint(
             ckpt_path, compute_vertices=need_vertices, keep_points_every=keep_every, **opts
         )
+        tracker.keep_window_events = agreement
     else:
         if need_vertices:
             old = tracker.compute_vertices
             tracker.compute_vertices = math.gcd(old, need_vertices) if old else need_vertices
         tracker.keep_points_every = keep_every or tracker.keep_points_every
+        tracker.keep_window_events = tracker.keep_window_events or agreement
     train_cam = training_camera_spec(tracker.training_camera)
 
     source: Any = input
@@ -237,8 +307,10 @@ def track_recording(
         tracker.recording_camera = camera_from_config(camera, train_cam, file_size, file_K)
     else:
         tracker.recording_camera = None  # from the stream's size at the first chunk
+    intrinsics = _intrinsics_source(camera, file_K)
 
     acc = PredictionAccumulator()
+    agree = AgreementAccumulator() if agreement else None
     points: dict[int, np.ndarray] = {}
     kept_vertices: dict[int, np.ndarray] = {}
     mesh_rows: list[tuple[int, np.ndarray, np.ndarray]] = []
@@ -253,6 +325,8 @@ def track_recording(
         )
         for batch in tracker.run_batches(source, chunk_events=chunk_events, **kw):
             acc.add(batch)
+            if agree is not None:
+                agree.add(batch)
             if t_first is None and len(batch):
                 t_first = int(batch.t_us[0]) - tracker.window_us
             if len(batch):
@@ -301,6 +375,7 @@ def track_recording(
         "smoothing": asdict(tracker.smoothing),
         "hands": ["left", "right"],
         "num_dropped_events": tracker.mapping.num_dropped if tracker.mapping else 0,
+        "intrinsics": intrinsics,
     }
     out = TrackOutputs(output_dir=output_dir, predictions=output_dir / "predictions.npz", run_id=run_id)
     if table:
@@ -335,6 +410,11 @@ def track_recording(
     out.realtime_factor = span_s / wall if wall > 0 else 0.0
     out.timings = {k: tracker.timings[k] for k in STAGES}
     out.num_dropped_events = meta["num_dropped_events"]
+    out.model = checkpoint_label(ckpt_path) if ckpt_path is not None else "a given Tracker"
+    out.intrinsics = intrinsics
+    out.recording_camera = meta["recording_camera"]
+    if agree is not None:
+        out.agreement = agree.summary(arrays, tracker.training_camera, tracker.recording_camera or train_cam)
     out.completion = output_dir / "completion.json"
     summary = json.dumps(asdict(out), default=str, indent=1)
     atomic_file(output_dir / "summary.json", lambda tmp: tmp.write_text(summary))

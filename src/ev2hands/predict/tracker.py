@@ -75,8 +75,11 @@ class TrackBatch:
     m, ``joints`` (B,2,21,3) m (recording camera frame), ``joints_2d`` (B,2,21,2) recording pixels,
     ``present`` (B,2) bool, ``presence_prob`` (B,2); optional ``vertices`` (B,2,V,3) m and ``points``:
     ``{index: (N,4) int32 rows (x, y, polarity ±1, predicted class or -1)}`` in training-camera pixels for
-    the steps asked for (video). A batch with ``gap`` set (a :class:`NoDataSpan`) has no rows: it stands for
-    ``gap.num_steps`` no-data steps (``valid = present = False``, NaN poses, ``gap.num_events`` events each).
+    the steps asked for (video); with ``keep_window_events`` ``window_xy (M,2)`` uint16 training-camera
+    pixels of the events of every row's window (row ``i``: ``window_offsets[i]:window_offsets[i+1]``,
+    empty for invalid rows; ``window_offsets (B+1,)``). A batch with ``gap`` set (a :class:`NoDataSpan`)
+    has no rows: it stands for ``gap.num_steps`` no-data steps (``valid = present = False``, NaN poses,
+    ``gap.num_events`` events each).
     """
 
     t_us: np.ndarray
@@ -94,6 +97,8 @@ class TrackBatch:
     vertices: np.ndarray | None = None
     points: dict[int, np.ndarray] = field(default_factory=dict)
     gap: NoDataSpan | None = None
+    window_xy: np.ndarray | None = None
+    window_offsets: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t_us)
@@ -174,6 +179,8 @@ class Tracker:
         compute_vertices: also return meshes (hand model on the smoothed parameters): ``True`` for every
             step, an int ``n`` for every n-th step (window index), the other rows NaN.
         keep_points_every: keep every n-th step's segmented points (0 = none), for the video.
+        keep_window_events: return the pixels of every valid window's events (``TrackBatch.window_xy``),
+            for the label-free agreement of :mod:`ev2hands.predict.agreement`.
         gap_min_steps: runs of at least this many no-data steps become one ``gap`` record instead of rows
             (module docstring); None keeps one row per step whatever the time span.
         device: torch device; seed: resampling seed (window ``k`` is resampled with the seed of batch
@@ -198,6 +205,7 @@ class Tracker:
         smoothing: SmoothingConfig | Mapping[str, Any] | None = None,
         compute_vertices: bool | int = False,
         keep_points_every: int = 0,
+        keep_window_events: bool = False,
         gap_min_steps: int | None = 1000,
         device: str = "cpu",
         seed: int = 0,
@@ -236,6 +244,7 @@ class Tracker:
             self.smoothing = SmoothingConfig(**dict(smoothing or {}))
         self.compute_vertices = int(compute_vertices)
         self.keep_points_every = int(keep_points_every)
+        self.keep_window_events = bool(keep_window_events)
         self.gap_min_steps = None if gap_min_steps is None else int(gap_min_steps)
         self.seed = int(seed)
         self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
@@ -479,6 +488,13 @@ class Tracker:
                 cls = seg[j] if seg is not None else np.full(len(pts), -1)
                 points[k] = np.stack([px, py, pol, cls], axis=1).astype(np.int32)
 
+        window_xy = window_offsets = None
+        if self.keep_window_events:
+            counts = np.where(valid, num, 0)
+            window_offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+            idx = np.repeat(wb.starts - window_offsets[:-1], counts) + np.arange(window_offsets[-1])
+            window_xy = np.stack([wb.x[idx], wb.y[idx]], axis=1).astype(np.uint16)
+
         rec = self.recording_camera or self.training_camera
         joints_2d = rec.project(params["joints"]).astype(np.float32)
         return TrackBatch(
@@ -496,6 +512,8 @@ class Tracker:
             presence_prob=prob,
             vertices=vertices,
             points=points,
+            window_xy=window_xy,
+            window_offsets=window_offsets,
         )
 
     _num_pca: int = 6
@@ -539,4 +557,5 @@ class Tracker:
 
 def batch_field_names() -> list[str]:
     """Names of the per-step array fields of :class:`TrackBatch` (for exporters)."""
-    return [f.name for f in fields(TrackBatch) if f.name not in ("vertices", "points")]
+    skip = ("vertices", "points", "gap", "window_xy", "window_offsets")
+    return [f.name for f in fields(TrackBatch) if f.name not in skip]
