@@ -1,8 +1,13 @@
 """Tracker speed (windows/s, real-time factor, latency, share of each stage) and presence false positives.
 
 Run: ``.venv/bin/python benchmarks/bench_tracker.py [--seconds 0.2] [--sizes null small paper] [--batch 64]
-[--device cpu]`` and ``... --real [--ckpt CKPT]`` for the presence false-positive rate on the recordings of
-``../shared/real_events`` (no hands in any of them).
+[--device cpu]`` and ``... --real [--ckpt CKPT]`` for the shared real recordings
+(``$EV2HANDS_REAL_EVENTS_DIR``, default ``../shared/real_events``; skipped with a message when absent):
+four without hands and the EDAT24 DAVIS240C one-hand recording (read with ``flip_y=True``). Per
+recording: the share of valid steps with at least one hand present and with both present, the label-free
+density lift of the present hands' boxes and the constant median-pose prediction's
+(``ev2hands.predict.agreement``), and the wild share. ``--ckpt`` defaults to the shipped pretrained model
+(``ev2hands.pretrained_checkpoint()``), else an untrained net.
 
 Throughput: a synthetic stream (two moving blobs + background, 3,000 events/ms on 346×260) written as an
 ``.h5`` file is tracked end to end with ``track_recording`` (lazy reading, 2 ms windows every 1 ms with the
@@ -28,7 +33,19 @@ import numpy as np
 
 from _machine import cpu_model, load_average
 
-REAL = Path(__file__).resolve().parents[1].parent / "shared" / "real_events"
+REAL = Path(
+    os.environ.get(
+        "EV2HANDS_REAL_EVENTS_DIR", Path(__file__).resolve().parents[1].parent / "shared" / "real_events"
+    )
+)
+#: The shared real recordings: (folder, file, reader options, hands in view).
+REAL_RECORDINGS = (
+    ("davis346_newtons_cradle", "demo-01.aedat4", {}, 0),
+    ("davis346_traffic", "sample.aedat4", {}, 0),
+    ("dvxplorer_person", "sample.aedat4", {}, 0),
+    ("prophesee_gen4_evt3_driving", "evt3_sample.raw", {}, 0),
+    ("edat24_place_davis240c", "place_example_events.npy", {"flip_y": True}, 1),
+)
 
 
 def synthetic_stream(seconds: float, rate_per_ms: int = 3000, seed: int = 0):
@@ -106,33 +123,70 @@ def throughput(size: str, path: Path, batch: int, device: str, out: Path) -> dic
     }
 
 
-def real_false_positives(ckpt: str | None, device: str, batch: int, out: Path) -> list[dict]:
+def _pct(mask: np.ndarray, valid: np.ndarray) -> float:
+    return 100.0 * float(mask[valid].mean()) if valid.any() else float("nan")
+
+
+def real_recordings(ckpt: str | None, device: str, batch: int, out: Path) -> list[dict]:
+    """Track each shared real recording; presence shares, agreement and speed per recording."""
     from ev2hands.predict import Tracker, track_recording
 
-    tracker_kw = {"batch_size": batch}
     rows = []
-    for rec in sorted(p for p in REAL.glob("*/*") if p.suffix in (".aedat4", ".raw")):
+    for folder, name, read_options, hands in REAL_RECORDINGS:
+        rec = REAL / folder / name
+        if not rec.is_file():
+            print(f"{rec}: absent, skipped", flush=True)
+            continue
         if ckpt:
-            tr = Tracker.from_checkpoint(ckpt, map_location=device, **tracker_kw)
+            tr = Tracker.from_checkpoint(ckpt, map_location=device, batch_size=batch)
         else:
             tr = make_tracker("small", batch, device, seed=0)
-        res = track_recording(rec, output_dir=out / rec.parent.name, tracker=tr, video=None, progress=False)
+        res = track_recording(
+            rec, output_dir=out / folder, tracker=tr, video=None, progress=False, read_options=read_options
+        )
         pred = np.load(res.predictions)
         valid, present = pred["valid"], pred["present"]
+        a = res.agreement
         rows.append(
             {
-                "recording": rec.parent.name,
-                "steps": len(valid),
+                "recording": folder,
+                "hands": hands,
+                "steps": res.num_steps,
                 "valid": int(valid.sum()),
-                "any_hand_pct": 100.0 * float(present[valid].any(1).mean()) if valid.any() else float("nan"),
-                "left_pct": 100.0 * float(present[valid, 0].mean()) if valid.any() else float("nan"),
-                "right_pct": 100.0 * float(present[valid, 1].mean()) if valid.any() else float("nan"),
+                "any_hand_pct": _pct(present.any(1), valid),
+                "both_hands_pct": _pct(present.all(1), valid),
+                "lift": a.get("lift_mean", float("nan")),
+                "constant_lift": a.get("constant_lift_mean", float("nan")),
+                "lift_vs_constant": a.get("lift_vs_constant", float("nan")),
+                "wild_pct": a.get("wild_pct", float("nan")),
                 "windows_per_s": res.windows_per_s,
                 "dropped_events": res.num_dropped_events,
+                "intrinsics": res.intrinsics,
             }
         )
         print(json.dumps(rows[-1]), flush=True)
     return rows
+
+
+def real_table(rows: list[dict]) -> str:
+    """The rows as a Markdown table (docs/benchmarks.md)."""
+    lines = [
+        "| recording | hands | valid steps | ≥ 1 hand present | both present | lift | constant lift | "
+        "lift / constant | wild | windows/s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['recording']} | {r['hands']} | {r['valid']:,} | {r['any_hand_pct']:.1f} % | "
+            f"{r['both_hands_pct']:.1f} % | {r['lift']:.2f} | {r['constant_lift']:.2f} | "
+            f"{r['lift_vs_constant']:.2f}x | {r['wild_pct']:.1f} % | {r['windows_per_s']:.0f} |"
+        )
+    free = [r for r in rows if r["hands"] == 0]
+    steps = sum(r["valid"] for r in free)
+    if steps:
+        fp = sum(r["any_hand_pct"] * r["valid"] for r in free) / steps
+        lines.append(f"\nhand-free recordings: a hand present in {fp:.1f} % of all {steps:,} valid steps")
+    return "\n".join(lines)
 
 
 def main() -> int:
@@ -146,9 +200,13 @@ def main() -> int:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     parser.add_argument(
-        "--real", action="store_true", help="presence false positives on ../shared/real_events"
+        "--real", action="store_true", help="presence and agreement on the shared real recordings"
     )
-    parser.add_argument("--ckpt", default=None, help="checkpoint for --real (default: untrained small net)")
+    parser.add_argument(
+        "--ckpt",
+        default=None,
+        help="checkpoint for --real (default: the shipped model, else an untrained net)",
+    )
     args = parser.parse_args()
     import torch
 
@@ -164,12 +222,23 @@ def main() -> int:
             if not REAL.is_dir():
                 print(f"{REAL} is absent: nothing to measure")
                 return 0
-            label = args.ckpt or "UNTRAINED small Ev2HandsNet (seed 0): presence logits of random weights"
+            ckpt = args.ckpt
+            if ckpt is None:
+                from ev2hands import pretrained_checkpoint
+
+                try:
+                    ckpt = str(pretrained_checkpoint())
+                except FileNotFoundError as err:
+                    print(err)
+            if ckpt:
+                from ev2hands.predict.api import checkpoint_label
+
+                label = checkpoint_label(ckpt)
+            else:
+                label = "UNTRAINED small Ev2HandsNet (seed 0): presence logits of random weights"
             print(f"network: {label}")
-            rows = real_false_positives(args.ckpt, args.device, args.batch, tmp)
-            steps = sum(r["valid"] for r in rows)
-            fp = sum(r["any_hand_pct"] * r["valid"] for r in rows) / max(steps, 1)
-            print(f"all recordings: {steps} valid steps, a hand wrongly present in {fp:.1f}% of them")
+            rows = real_recordings(ckpt, args.device, args.batch, tmp)
+            print(real_table(rows))
             print(f"load average at end: {load_average()}")
             return 0
         from ev2hands.events.readers import write_events

@@ -21,7 +21,7 @@ def _cfg(overrides: list[str]):
         return compose(config_name="predict", overrides=overrides)
 
 
-def test_cli_run_with_a_camera_preset(tmp_path, monkeypatch) -> None:
+def test_cli_run_with_a_camera_preset(tmp_path, monkeypatch, capsys) -> None:
     from ev2hands.predict import cli
     from ev2hands.training import checkpoint
 
@@ -42,9 +42,15 @@ def test_cli_run_with_a_camera_preset(tmp_path, monkeypatch) -> None:
     assert pred["meta"]["recording_camera"]["width"] == 240
     np.testing.assert_allclose(pred["meta"]["recording_camera"]["K"][0][0], 485.1701 * 180 / 260, rtol=1e-4)
     assert pred["meta"]["smoothing"]["method"] == "kalman"
+    # the preset has no intrinsics: the CLI says, in one line, that they are guessed and how to give them
+    guessed = [line for line in capsys.readouterr().out.splitlines() if "GUESSED" in line]
+    assert len(guessed) == 1 and "240x180" in guessed[0] and "fx = fy = 335.9 px" in guessed[0]
+    assert (
+        "+camera.fx=" in guessed[0] and "camera.K=" in guessed[0] and pred["meta"]["intrinsics"] == "guessed"
+    )
 
 
-def test_explicit_intrinsics_from_config(tmp_path, monkeypatch) -> None:
+def test_explicit_intrinsics_from_config(tmp_path, monkeypatch, capsys) -> None:
     from ev2hands.predict import cli
     from ev2hands.training import checkpoint
 
@@ -61,6 +67,7 @@ def test_explicit_intrinsics_from_config(tmp_path, monkeypatch) -> None:
     cli.run(cfg)
     pred = load_predictions(tmp_path / "o" / "predictions.npz")
     assert pred["meta"]["recording_camera"]["K"][0] == [500.0, 0.0, 320.0]
+    assert pred["meta"]["intrinsics"] == "config" and "GUESSED" not in capsys.readouterr().out
 
 
 def test_checkpoint_of_another_representation_is_refused(tmp_path) -> None:

@@ -1,10 +1,12 @@
 """Visualisation video/GIF of a tracked recording, software-rendered (no OpenGL).
 
 Panels, all in the **training camera's** pixels (where the network saw the events): event frame (ON red,
-OFF blue) | predicted segmentation (background grey, left green, right blue, undecided white — the
-official colours) | predicted hand meshes shaded over the events | optionally the ground truth (its joints
-as a skeleton over the events, prediction's skeleton dashed beside it). A timestamp overlay shows the
-recording time and the presence of each hand.
+OFF blue) with the projected skeletons of the present hands (left green, right blue; real recordings have
+no ground truth, so this is where to see whether the hands sit on the events) | predicted segmentation
+(background grey, left green, right blue, undecided white — the official colours) | predicted hand meshes
+shaded over the events | optionally the ground truth (its joints as a skeleton over the events,
+prediction's skeleton dashed beside it). A timestamp overlay shows the recording time and the presence of
+each hand.
 
 Output: ``.gif`` through imageio's pillow plugin (always available); ``.mp4`` needs an ffmpeg backend for
 imageio (``imageio-ffmpeg`` or ``av``); without one the video falls back to a GIF next to it with a
@@ -99,8 +101,11 @@ def _mesh_frame(
 
 
 def _draw_skeleton(draw: Any, uv: np.ndarray, colour: tuple[int, int, int], width: int = 1) -> None:
+    """Bones of joints ``uv (21, 2)`` px (nothing when a joint is non-finite; far-off joints are clipped to
+    ±10⁵ px, so a wild prediction draws its lines across the image, not an overflow)."""
     if not np.all(np.isfinite(uv)):
         return
+    uv = np.clip(uv, -1e5, 1e5)
     for a, b in BONES:
         draw.line([tuple(uv[a]), tuple(uv[b])], fill=colour, width=width)
 
@@ -131,6 +136,13 @@ def render_panels(
     panels = [ev, _seg_frame(points, W, H), _mesh_frame(ev, vertices, present, camera, faces)]
     if gt_joints is not None:
         panels.append(ev.copy() // 2)
+    if joints is not None and valid and np.any(present):  # present hands' skeletons over the event frame
+        ev_img = Image.fromarray(ev)  # drawn on its own so that lines stay inside the panel
+        ev_draw = ImageDraw.Draw(ev_img)
+        for h in range(2):
+            if present[h]:
+                _draw_skeleton(ev_draw, camera.project(joints[h]), HAND_RGB[h], 1)
+        panels[0] = np.asarray(ev_img)
     frame = Image.fromarray(np.concatenate(panels, axis=1))
     draw = ImageDraw.Draw(frame)
     if gt_joints is not None:
