@@ -168,6 +168,10 @@ def real_recordings(ckpt: str | None, device: str, batch: int, out: Path) -> lis
     return rows
 
 
+def _ratio(value: float) -> str:
+    return f"{value:.2f}x" if np.isfinite(value) else "– (constant 0)"
+
+
 def real_table(rows: list[dict]) -> str:
     """The rows as a Markdown table (docs/benchmarks.md)."""
     lines = [
@@ -179,7 +183,7 @@ def real_table(rows: list[dict]) -> str:
         lines.append(
             f"| {r['recording']} | {r['hands']} | {r['valid']:,} | {r['any_hand_pct']:.1f} % | "
             f"{r['both_hands_pct']:.1f} % | {r['lift']:.2f} | {r['constant_lift']:.2f} | "
-            f"{r['lift_vs_constant']:.2f}x | {r['wild_pct']:.1f} % | {r['windows_per_s']:.0f} |"
+            f"{_ratio(r['lift_vs_constant'])} | {r['wild_pct']:.1f} % | {r['windows_per_s']:.0f} |"
         )
     free = [r for r in rows if r["hands"] == 0]
     steps = sum(r["valid"] for r in free)
@@ -231,7 +235,7 @@ def main() -> int:
                 except FileNotFoundError as err:
                     print(err)
             if ckpt:
-                from ev2hands.predict.api import checkpoint_label
+                from ev2hands.pretrained import checkpoint_label
 
                 label = checkpoint_label(ckpt)
             else:

@@ -1,5 +1,6 @@
 # Re-test a checkpoint into the same run files (metrics.json, test_predictions.npz, PCK curves):
 #   python -m ev2hands.evaluate ckpt_path=RUN/checkpoints/best.ckpt [data=real data.root=DIR]
+#   python -m ev2hands.evaluate data.root=DIR output_dir=DIR   (no ckpt_path: the shipped pretrained model)
 # The representation, network and loss come from the checkpoint; data and trainer from here. The test
 # windows (data.window, count, window_us, ...) are the checkpoint's run's, for the same datamodule, unless
 # given on the command line or data_windows=config.
@@ -14,8 +15,8 @@ defaults:
 
 name: eval
 seed: 0
-ckpt_path: ???
-output_dir: null      # where the files go; null: <the checkpoint's run dir>/eval
+ckpt_path: null       # null: the shipped pretrained model (ev2hands.pretrained_checkpoint(), docs/pretrained.md)
+output_dir: null      # where the files go; null: <the checkpoint's run dir>/eval (shipped model: ./eval_pretrained)
 data_windows: checkpoint  # checkpoint | config: whose windowing the test split is cut with
 
 hydra:

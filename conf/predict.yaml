@@ -1,4 +1,4 @@
-# python -m ev2hands.predict input=<recording> ckpt_path=<ckpt> output_dir=<dir> [camera=davis240]
+# python -m ev2hands.predict input=<recording> output_dir=<dir> [ckpt_path=<ckpt>] [camera=davis240]
 #   [input.flip_y=true]  (a file whose y origin is the bottom row; input=FILE then reads as input.path=FILE)
 # Tracks both hands at every window step (default 2 ms windows every 1 ms, Ev2Hands-R rule); see
 # docs/tracking.md.
@@ -9,7 +9,7 @@ defaults:
 input:                   # the recording: input=FILE, or input.path=FILE with the reader settings below
   path: ???
   flip_y: false           # true: the file's y origin is the bottom row (jAER / EDAT24 DAVIS240C: row = 179 - y)
-ckpt_path: ???
+ckpt_path: null           # null: the shipped pretrained model (ev2hands.pretrained_checkpoint(), docs/pretrained.md)
 output_dir: predict_output
 device: cpu
 threads: null             # torch CPU threads (null: torch's default); 1 is much faster on a busy machine

@@ -1,4 +1,5 @@
-"""``python -m ev2hands.predict input=<recording> ckpt_path=<ckpt> output_dir=<dir> [camera=...]``."""
+"""``python -m ev2hands.predict input=<recording> output_dir=<dir> [ckpt_path=<ckpt>] [camera=...]``
+(no ``ckpt_path``: the shipped pretrained model)."""
 
 import sys
 

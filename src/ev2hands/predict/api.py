@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from ev2hands.pretrained import checkpoint_label
+
 from .agreement import AgreementAccumulator
 from .camera import CameraSpec, camera_from_config
 from .outputs import (
@@ -33,7 +35,6 @@ __all__ = [
     "SyntheticRecording",
     "TrackOutputs",
     "agreement_line",
-    "checkpoint_label",
     "guessed_intrinsics_line",
     "recording_intrinsics",
     "synthetic_test_recording",
@@ -70,7 +71,7 @@ class TrackOutputs:
     def summary(self) -> str:
         """A short human-readable summary (printed by the CLI)."""
         gaps = f", {self.num_gap_steps} in no-data spans" if self.num_gap_steps else ""
-        lines = [f"model: {self.model}"] if self.model else []
+        lines = []
         if self.intrinsics == "guessed" and self.recording_camera:
             lines.append(guessed_intrinsics_line(self.recording_camera))
         lines += [
@@ -123,23 +124,6 @@ def _intrinsics_source(camera: dict[str, Any] | CameraSpec | None, file_K: np.nd
     if cfg.get("K") is not None or all(cfg.get(k) is not None for k in ("fx", "fy", "cx", "cy")):
         return "config"
     return "file" if file_K is not None else "guessed"
-
-
-def checkpoint_label(path: str | os.PathLike[str]) -> str:
-    """``<path> (sha256 <first 12 hex digits>)``, naming the shipped model as such."""
-    import hashlib
-
-    from ev2hands.pretrained import pretrained_checkpoint
-
-    path = Path(path)
-    if not path.is_file():
-        return str(path)
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
-    try:
-        shipped = path.resolve() == pretrained_checkpoint()
-    except FileNotFoundError:
-        shipped = False
-    return f"{path} ({'the shipped pretrained model, ' if shipped else ''}sha256 {digest})"
 
 
 def recording_intrinsics(path: str | os.PathLike[str]) -> np.ndarray | None:

@@ -33,10 +33,18 @@ def recording_source(value: Any) -> tuple[str, dict[str, Any]]:
 
 
 def run(cfg: DictConfig) -> Any:
-    """Track ``cfg.input`` with ``cfg.ckpt_path`` into ``cfg.output_dir``; prints and returns the outputs."""
+    """Track ``cfg.input`` with ``cfg.ckpt_path`` (null: the shipped pretrained model) into
+    ``cfg.output_dir``; prints which model it uses, then the summary; returns the outputs."""
+    from ev2hands.pretrained import checkpoint_label
+
     from .api import track_recording
 
     c: dict[str, Any] = OmegaConf.to_container(cfg, resolve=True)  # type: ignore[assignment]
+    if c.get("ckpt_path") is None:
+        from ev2hands.pretrained import pretrained_checkpoint
+
+        c["ckpt_path"] = str(pretrained_checkpoint())
+    print(f"model: {checkpoint_label(c['ckpt_path'])}", flush=True)
     if c.get("threads"):
         import torch
 

@@ -7,9 +7,11 @@ ev2hands.evaluate`` when no ``ckpt_path`` is given; ``python -m ev2hands.export_
 
 from __future__ import annotations
 
+import hashlib
+import os
 from pathlib import Path
 
-__all__ = ["MODEL_CARD", "MODEL_FILE", "pretrained_checkpoint"]
+__all__ = ["MODEL_CARD", "MODEL_FILE", "checkpoint_label", "pretrained_checkpoint"]
 
 #: File name of the shipped weights, next to this module.
 MODEL_FILE = "model.pt"
@@ -30,3 +32,14 @@ def pretrained_checkpoint() -> Path:
             "or reinstall ev2hands (python -m ev2hands.export_pretrained CKPT writes it)"
         )
     return path
+
+
+def checkpoint_label(path: str | os.PathLike[str]) -> str:
+    """``<path> (sha256 <first 12 hex digits>)``, saying so when it is the shipped model (what the CLIs
+    print); just the path when it is not a file."""
+    path = Path(path)
+    if not path.is_file():
+        return str(path)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+    shipped = path.resolve() == Path(__file__).resolve().with_name(MODEL_FILE)
+    return f"{path} ({'the shipped pretrained model, ' if shipped else ''}sha256 {digest})"
