@@ -123,6 +123,19 @@ def throughput(size: str, path: Path, batch: int, device: str, out: Path) -> dic
     }
 
 
+#: Table columns of the agreement figures: (column, ``TrackOutputs.agreement`` key).
+AGREEMENT_COLUMNS = (
+    ("lift", "lift_mean"),
+    ("constant_lift", "constant_lift_mean"),
+    ("lift_vs_constant", "lift_vs_constant"),
+    ("wild_pct", "wild_pct"),
+)
+
+
+def _or_nan(value: float | None) -> float:
+    return float("nan") if value is None else float(value)
+
+
 def _pct(mask: np.ndarray, valid: np.ndarray) -> float:
     return 100.0 * float(mask[valid].mean()) if valid.any() else float("nan")
 
@@ -155,10 +168,7 @@ def real_recordings(ckpt: str | None, device: str, batch: int, out: Path) -> lis
                 "valid": int(valid.sum()),
                 "any_hand_pct": _pct(present.any(1), valid),
                 "both_hands_pct": _pct(present.all(1), valid),
-                "lift": a.get("lift_mean", float("nan")),
-                "constant_lift": a.get("constant_lift_mean", float("nan")),
-                "lift_vs_constant": a.get("lift_vs_constant", float("nan")),
-                "wild_pct": a.get("wild_pct", float("nan")),
+                **{key: _or_nan(a.get(name)) for key, name in AGREEMENT_COLUMNS},
                 "windows_per_s": res.windows_per_s,
                 "dropped_events": res.num_dropped_events,
                 "intrinsics": res.intrinsics,

@@ -231,3 +231,17 @@ def test_tracker_window_events_are_the_windows_events() -> None:
     mine = b.window_xy[b.window_offsets[i] : b.window_offsets[i + 1]]
     np.testing.assert_array_equal(mine[:, 0], stream.x[last + 1 - counts[i] : last + 1])
     np.testing.assert_array_equal(mine[:, 1], stream.y[last + 1 - counts[i] : last + 1])
+
+
+def test_undefined_figures_are_null_in_json_and_na_in_the_line() -> None:
+    from ev2hands.predict.api import agreement_line
+
+    rng = np.random.default_rng(4)
+    x, y = _events(rng, 2000, (100, 100, 150, 150), 0.9)
+    joints = np.stack([_square_joints(125, 125, 20)] * 2)[None]
+    const = np.stack([_square_joints(-5000, 125, 20)] * 2)  # the constant lies off the sensor: lift 0
+    present, wild = np.array([[True, False]]), np.zeros(1, bool)
+    out = agreement_summary(x, y, [0, 2000], joints, present, SENSOR, const, wild)
+    assert out["constant_lift_mean"] == 0.0 and out["lift_vs_constant"] is None
+    assert json.loads(json.dumps(out))["lift_vs_constant"] is None  # valid JSON, no NaN
+    assert "= n/ax" not in agreement_line(out) and "= n/a over 1 steps" in agreement_line(out)

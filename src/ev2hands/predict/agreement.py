@@ -188,7 +188,8 @@ def agreement_summary(
     wild: np.ndarray,
     margin: float = BOX_MARGIN,
 ) -> dict[str, Any]:
-    """The figures written to ``summary.json`` (``agreement``).
+    """The figures written to ``summary.json`` (``agreement``); undefined ones (no measured step, a
+    constant lift of 0) are None (JSON null).
 
     ``x, y, offsets``: the window events of ``S`` measured steps (:func:`density_lift`); ``joints_uv
     (S, 2, 21, 2)`` and ``constant_uv (2, 21, 2)`` in the same pixels as the events; ``present (S, 2)``;
@@ -203,7 +204,7 @@ def agreement_summary(
     c_mean, c_median = _stats(const_lift)
     measured = np.isfinite(lift)
     wild = np.asarray(wild, bool)
-    return {
+    out = {
         "present_steps": len(wild),
         "measured_steps": int(measured.sum()),
         "lift_mean": mean,
@@ -217,6 +218,7 @@ def agreement_summary(
         "wild_pct": 100.0 * float(wild.mean()) if len(wild) else float("nan"),
         "box_margin": float(margin),
     }
+    return {k: None if isinstance(v, float) and not np.isfinite(v) else v for k, v in out.items()}
 
 
 class AgreementAccumulator:

@@ -107,10 +107,15 @@ def agreement_line(agreement: dict[str, Any]) -> str:
     a = agreement
     if not a.get("present_steps"):
         return "agreement (label-free): no valid step with a present hand"
+
+    def num(key: str, suffix: str = "") -> str:
+        return "n/a" if a.get(key) is None else f"{a[key]:.2f}{suffix}"
+
+    wild = "n/a" if a.get("wild_pct") is None else f"{a['wild_pct']:.1f}%"
     return (
-        f"agreement (label-free): density lift {a['lift_mean']:.2f} (median {a['lift_median']:.2f}) vs "
-        f"constant {a['constant_lift_mean']:.2f} (median {a['constant_lift_median']:.2f}) = "
-        f"{a['lift_vs_constant']:.2f}x over {a['measured_steps']} steps; wild {a['wild_pct']:.1f}% of "
+        f"agreement (label-free): density lift {num('lift_mean')} (median {num('lift_median')}) vs "
+        f"constant {num('constant_lift_mean')} (median {num('constant_lift_median')}) = "
+        f"{num('lift_vs_constant', 'x')} over {a['measured_steps']} steps; wild {wild} of "
         f"{a['present_steps']} steps with a hand"
     )
 
