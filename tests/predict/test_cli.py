@@ -110,3 +110,23 @@ def test_python_m_predict_end_to_end_with_a_real_checkpoint(tmp_path) -> None:
     pred = load_predictions(out / "predictions.npz")
     assert len(pred["t_us"]) == 7 and np.isfinite(pred["joints"][pred["valid"]]).all()
     assert (out / "video.gif").is_file()
+
+
+def test_intrinsics_stored_in_the_file_are_not_called_guessed(tmp_path, monkeypatch, capsys) -> None:
+    from ev2hands.predict import cli
+    from ev2hands.training import checkpoint
+
+    def fake_load(path, map_location="cpu"):
+        return checkpoint.LoadedNetwork(FakeNet(), {"name": "ec", "num_points": 128}, None, {}, path)
+
+    monkeypatch.setattr(checkpoint, "load_network", fake_load)
+    s = make_stream(duration_us=8000, rate_per_ms=1500, width=240, height=180)
+    K = np.array([[300.0, 0, 118.0], [0, 301.0, 92.0], [0, 0, 1]])
+    rec = tmp_path / "rec.npz"
+    np.savez(rec, x=s.x, y=s.y, t=s.t, p=s.p, width=240, height=180, K=K)
+    cfg = _cfg([f"input={rec}", "ckpt_path=x", f"output_dir={tmp_path / 'o'}", "outputs.video=null",
+                "progress=false"])  # fmt: skip
+    cli.run(cfg)
+    pred = load_predictions(tmp_path / "o" / "predictions.npz")
+    assert pred["meta"]["intrinsics"] == "file" and pred["meta"]["recording_camera"]["K"] == K.tolist()
+    assert "GUESSED" not in capsys.readouterr().out
