@@ -11,14 +11,24 @@
 #   was at val R-AUC 0.226 against the mean pose's 0.409 after 600 steps (fresh clone, this quick set,
 #   docs/training.md): a 12-minute CPU run cannot learn the rolled rotations; training for the world (the
 #   pretrained model, the study) keeps augment=default.
+# * the switches of ablation_switches (regressors read [F ‖ H], rot6d, attention keys detached from the
+#   regression, the backbone's global feature in the regressor heads, equal segmentation class weights): after
+#   900 steps val R-AUC 0.617 / RR-AUC 0.567 / seg mIoU 0.49 against the paper's network's 0.575 / 0.496 / 0.22
+#   (one thread each, docs/training.md "What the CPU demo learns from the switches").
 defaults:
   - override /augment: none
   - override /representation: ec
-  - override /attention: feature_wise
+  - override /attention: feature_wise_concat
+  - override /rotation: rot6d
   - override /seg: supervised
   - override /ial: enabled
 name: quickstart
 tags: [quickstart]
+attention:
+  seg_key_grad: false
+model:
+  net:
+    global_context: true
 data:
   root: ${paths.data_dir}/synthetic/demo   # size=demo (conf/size/demo.yaml: why not size=quick)
   batch_size: 16
@@ -29,6 +39,7 @@ data:
 representation:
   num_points: 1024
 loss:
+  seg_class_weights: [1.0, 1.0, 1.0, 1.0]   # the demo's events: 27 % background, 33 % left, 36 % right
   weights:
     joints: 0.03
     joints_rel: 0.5       # the root-relative term leads: test R-AUC 0.661 against 0.627-0.631 with 0.1

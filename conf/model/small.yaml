@@ -4,7 +4,9 @@ net:
   size: small
   in_channels: ${representation.channels}
   attention: ${attention.name}
-  rotation: ${rotation.name}  # conf/rotation: axis_angle (paper) | rot6d (continuous 6D rotation output)
+  rotation: ${rotation.name}
+  seg_key_grad: ${attention.seg_key_grad}     # false: the attention's keys are detached segmentation logits
+  global_context: false     # true: each regressor head also reads the backbone's global feature  # conf/rotation: axis_angle (paper) | rot6d (continuous 6D rotation output)
   num_pca_comps: 6
   presence: true
   hand_model_path: null     # MANO_*.pkl folder | standin | null (EV2HANDS_MANO_DIR or the stand-in); the dataset's

@@ -358,3 +358,49 @@ def test_rot6d_decoding_equals_the_hand_layer_at_its_axis_angle() -> None:
     torch.testing.assert_close(axis_angle_to_matrix(out["global_orient"]).detach(), matrix, atol=1e-5, rtol=0)
     out["joints"].sum().backward()
     assert raw.grad is not None and torch.isfinite(raw.grad).all() and raw.grad[..., :6].abs().sum() > 0
+
+
+@pytest.mark.parametrize("attention", ["feature_wise", "feature_wise_concat"])
+def test_seg_key_grad_false_stops_regression_gradients_at_the_attention_keys(attention: str) -> None:
+    """``seg_key_grad=False``: a loss on the hand outputs gives the segmentation head no gradient (its logits
+    are detached where they are keys), while the paper's default sends it one; the outputs are unchanged."""
+    points = make_points(2, 256, seed=3)
+    grads, joints = {}, {}
+    for key_grad in (True, False):
+        torch.manual_seed(4)
+        net = Ev2HandsNet(size="small", attention=attention, seg_key_grad=key_grad)
+        randomize_for_comparison(net)
+        out = net(points)
+        out["joints"].square().sum().backward()
+        grads[key_grad] = sum(p.grad.abs().sum() for p in net.seg_head.parameters() if p.grad is not None)
+        joints[key_grad] = out["joints"].detach()
+        assert net.regressors[0].head.layers[0].linear.weight.grad.abs().sum() > 0
+    assert grads[True] > 0
+    assert grads[False] == 0
+    torch.testing.assert_close(joints[True], joints[False])
+
+
+def test_global_context_appends_the_backbone_global_feature_to_the_regressor_heads() -> None:
+    """``global_context=True``: each regressor head reads its own pooled feature with the backbone's
+    group-all SA output appended; training and the fused inference path agree."""
+    torch.manual_seed(6)
+    net = Ev2HandsNet(size="small", global_context=True)
+    randomize_for_comparison(net)
+    base = Ev2HandsNet(size="small")
+    head_in = net.regressors[0].head.layers[0].linear.in_features
+    assert head_in == base.regressors[0].head.layers[0].linear.in_features + net.sa3.out_channels
+    points = make_points(2, 256, seed=7)
+    global_feats: list[torch.Tensor] = []
+    head_inputs: list[torch.Tensor] = []
+    hooks = [
+        net.sa3.register_forward_hook(lambda _m, _a, out: global_feats.append(out)),
+        net.regressors[1].head.register_forward_pre_hook(lambda _m, args: head_inputs.append(args[0])),
+    ]
+    net.eval()
+    with torch.no_grad():
+        plain = net.fuse_for_inference(False)(points)
+        fused = net.fuse_for_inference(True)(points)
+    for hook in hooks:
+        hook.remove()
+    torch.testing.assert_close(head_inputs[0][:, -net.sa3.out_channels :], global_feats[0])
+    torch.testing.assert_close(fused["joints"], plain["joints"], atol=1e-4, rtol=0)

@@ -23,7 +23,7 @@ def composed():
 
 
 def test_every_table3_preset_gets_the_study_schedule(composed) -> None:
-    assert PRESETS == [f"ablation_{k}" for k in ("att", "ec", "ial", "lnes", "raw", "seg")]
+    assert PRESETS == [f"ablation_{k}" for k in ("att", "ec", "ial", "lnes", "raw", "seg", "switches")]
     for preset, cfg in composed.items():
         assert cfg.name == preset and cfg.seed == 2
         assert cfg.data.root.endswith("/data/synthetic/quick"), preset
@@ -42,6 +42,11 @@ def test_every_table3_preset_gets_the_study_schedule(composed) -> None:
     assert composed["ablation_seg"].loss.weights.intersection == 0.0
     assert composed["ablation_ial"].loss.weights.intersection == 100.0
     assert composed["ablation_lnes"].representation.name == "lnes"
+    switches = composed["ablation_switches"]  # the full model plus the switches beyond the paper that won
+    assert (switches.attention.name, switches.rotation.name) == ("feature_wise_concat", "rot6d")
+    assert switches.model.net.seg_key_grad is False and switches.model.net.global_context is True
+    assert list(switches.loss.seg_class_weights) == [1.0, 1.0, 1.0, 1.0]
+    assert (switches.loss.weights.seg, switches.loss.weights.intersection) == (1.0, 100.0)
 
 
 def test_sweep_subdirs_are_distinct_per_job(composed) -> None:

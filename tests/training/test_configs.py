@@ -27,7 +27,7 @@ TABLE3 = {
 
 
 def test_presets_are_exactly_the_papers_rows() -> None:
-    assert PRESETS == sorted([*TABLE3, "finetune_real", "quickstart"])
+    assert PRESETS == sorted([*TABLE3, "ablation_switches", "finetune_real", "quickstart"])
 
 
 @pytest.mark.parametrize("preset", PRESETS)
@@ -47,6 +47,13 @@ def test_preset_composes_and_instantiates(preset, compose_train, train_dataset, 
         assert cfg.attention.name == attention
         weights = module.hparams["loss"]["weights"]
         assert (weights["seg"] > 0) is seg and (weights["intersection"] > 0) is ial
+    if preset in ("ablation_switches", "quickstart"):  # the switches beyond the paper that won (issue 16 §3)
+        net = module.net
+        assert (net.attention_kind, net.rotation) == ("feature_wise_concat", "rot6d")
+        assert net.seg_key_grad is False and net.global_context is True
+        assert module.hparams["loss"]["seg_class_weights"] == [1.0, 1.0, 1.0, 1.0]
+    elif module.hparams["net"]["name"] == "ev2hands":
+        assert module.net.seg_key_grad is True and module.net.global_context is False  # the paper's
     if preset == "finetune_real":
         assert type(datamodule).__name__ == "RealEventsDataModule"
         assert module.hparams["loss"]["mode"] == "real" and module.hparams["loss"]["weights"]["seg"] == 0

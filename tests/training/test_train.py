@@ -253,7 +253,7 @@ def test_multirun_gives_one_run_directory_per_ablation(train_dataset, tmp_path) 
     runs = sorted(p for p in sweep.iterdir() if p.is_dir() and (p / "metrics.json").is_file())
     names = sorted(p.name.split("_", 1)[1] for p in runs)
     assert names == sorted(["ablation_ec", "ablation_att", "ablation_seg", "ablation_ial", "ablation_raw",
-                            "ablation_lnes"])  # fmt: skip
+                            "ablation_lnes", "ablation_switches"])  # fmt: skip
     for run in runs:
         for name in RUN_FILES:
             assert (run / name).is_file(), (run, name)

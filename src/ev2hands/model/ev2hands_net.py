@@ -120,18 +120,30 @@ class FeatureWiseAttention(nn.Module):
 class HandRegressor(nn.Module):
     """Mini-PointNet++ (SA-MSG → group-all SA) on one hand's point features, then an MLP → raw outputs."""
 
-    def __init__(self, in_channels: int, spec: NetSpec, raw_dim: int):
+    def __init__(self, in_channels: int, spec: NetSpec, raw_dim: int, context_dim: int = 0):
         super().__init__()
         s = spec.reg_sa
         self.sa = SetAbstraction(s.npoint, s.radii, s.nsamples, in_channels, s.mlps)
         self.sa_all = GlobalSetAbstraction(self.sa.out_channels, spec.reg_global)
-        self.head = MLPHead(self.sa_all.out_channels, [spec.reg_hidden], raw_dim, dropout=spec.reg_dropout)
+        self.context_dim = int(context_dim)
+        self.head = MLPHead(
+            self.sa_all.out_channels + self.context_dim, [spec.reg_hidden], raw_dim, dropout=spec.reg_dropout
+        )
 
     def forward(
-        self, xyz: Tensor, feats: Tensor, new_xyz: Tensor, groups: list[Tensor], fused: bool = False
+        self,
+        xyz: Tensor,
+        feats: Tensor,
+        new_xyz: Tensor,
+        groups: list[Tensor],
+        fused: bool = False,
+        context: Tensor | None = None,
     ) -> Tensor:
-        h = self.sa(xyz, feats, new_xyz, groups, fused=fused)
-        return self.head(self.sa_all(new_xyz, h, fused=fused), fused=fused)
+        """``context (B, context_dim)``: a global feature appended to the head's input (``global_context``)."""
+        h = self.sa_all(new_xyz, self.sa(xyz, feats, new_xyz, groups, fused=fused), fused=fused)
+        if context is not None:
+            h = torch.cat([h, context.to(h.dtype)], dim=-1)
+        return self.head(h, fused=fused)
 
 
 def _spec_with_overrides(size: str, overrides: dict[str, Any]) -> NetSpec:
@@ -171,7 +183,10 @@ class Ev2HandsNet(HandRegressionNet):
     ``presence_logit (B,2)`` (if ``presence``), ``joints (B,2,21,3)``, ``vertices (B,2,778,3)`` [m], hands
     [left, right]; with ``rotation="rot6d"`` also ``rot6d (B,2,6)``. ``attention`` (:data:`ATTENTIONS`): the
     regressors read ``H`` (``"feature_wise"``, the paper), ``[F ‖ H]`` (``"feature_wise_concat"``) or ``F``
-    (``"none"``).
+    (``"none"``). ``seg_key_grad=False`` detaches the segmentation logits where the attention uses them as
+    keys (the regression gradients then no longer reach the segmentation head; the paper: ``True``).
+    ``global_context=True`` appends the backbone's global feature (the group-all SA output) to each
+    regressor head's input (the paper: ``False``).
 
     Width overrides (``None`` = the preset): ``sa1_npoint``, ``sa2_npoint``, ``reg_npoint``, ``seg_hidden``,
     ``query_dim``, ``reg_hidden``, ``seg_dropout``, ``query_dropout``, ``reg_dropout``.
@@ -187,6 +202,8 @@ class Ev2HandsNet(HandRegressionNet):
         num_classes: int = 4,
         presence: bool = True,
         hand_model_path: str | None = None,
+        seg_key_grad: bool = True,
+        global_context: bool = False,
         sa1_npoint: int | None = None,
         sa2_npoint: int | None = None,
         reg_npoint: int | None = None,
@@ -223,6 +240,8 @@ class Ev2HandsNet(HandRegressionNet):
         self.size = size
         self.attention_kind = attention
         self.num_classes = num_classes
+        self.seg_key_grad = bool(seg_key_grad)
+        self.global_context = bool(global_context)
         self._fuse = True
 
         s1, s2 = spec.sa1, spec.sa2
@@ -247,7 +266,10 @@ class Ev2HandsNet(HandRegressionNet):
             self.query = None
             self.attention = None
             reg_in = feat
-        self.regressors = nn.ModuleList(HandRegressor(reg_in, spec, self.raw_dim) for _ in range(2))
+        context_dim = self.sa3.out_channels if self.global_context else 0
+        self.regressors = nn.ModuleList(
+            HandRegressor(reg_in, spec, self.raw_dim, context_dim=context_dim) for _ in range(2)
+        )
         for reg in self.regressors:
             self.init_last_layer(reg.head.last)
 
@@ -304,18 +326,20 @@ class Ev2HandsNet(HandRegressionNet):
         feats = self.fp1(xyz, l1_xyz, None, l1, fused=fused)  # (B, N, F)
         seg_logits = self.seg_head(feats, fused=fused)
         reg_xyz = c0[:, : reg_s.npoint]
+        keys = seg_logits if self.seg_key_grad else seg_logits.detach()
+        context = l3[:, 0] if self.global_context else None
         raws = []
         for hand in range(2):
             if self.query is not None and self.attention is not None and fused:
-                keyed, w_q, b_q = self.query[hand].fused_keyed_hidden(feats, seg_logits)
-                hand_feats, _ = self.attention.forward_factored(keyed, w_q, b_q, seg_logits, feats)
+                keyed, w_q, b_q = self.query[hand].fused_keyed_hidden(feats, keys)
+                hand_feats, _ = self.attention.forward_factored(keyed, w_q, b_q, keys, feats)
             elif self.query is not None and self.attention is not None:
-                hand_feats, _ = self.attention(self.query[hand](feats, fused=fused), seg_logits, feats)
+                hand_feats, _ = self.attention(self.query[hand](feats, fused=fused), keys, feats)
             else:
                 hand_feats = feats
             if self.attention_kind == "feature_wise_concat":
                 hand_feats = torch.cat([feats, hand_feats.to(feats.dtype)], dim=-1)  # [F ‖ H]
-            raws.append(self.regressors[hand](xyz, hand_feats, reg_xyz, g_reg, fused=fused))
+            raws.append(self.regressors[hand](xyz, hand_feats, reg_xyz, g_reg, fused=fused, context=context))
         out = self.decode(torch.stack(raws, 1))
         out["seg_logits"] = seg_logits
         return out

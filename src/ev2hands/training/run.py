@@ -114,7 +114,8 @@ def build_module(cfg: DictConfig, camera: Mapping[str, Any] | None) -> Any:
         run_info["data_windows"] = data_windowing(cfg.data)
     net = dict(_container(model.net))
     if net.get("name") == "lnes":
-        net.pop("attention", None)  # the LNES CNN has no segmentation and so no attention
+        for key in ("attention", "seg_key_grad", "global_context"):
+            net.pop(key, None)  # the LNES CNN has no segmentation, attention or regressor heads
     return Ev2HandsModule(
         net=net,
         loss=_container(cfg.loss),
