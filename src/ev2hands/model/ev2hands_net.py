@@ -139,7 +139,7 @@ class HandRegressor(nn.Module):
         fused: bool = False,
         context: Tensor | None = None,
     ) -> Tensor:
-        """``context (B, context_dim)``: a global feature appended to the head's input (``global_context``)."""
+        """``context (B, context_dim)``: a global feature appended to the head input (``global_context``)."""
         h = self.sa_all(new_xyz, self.sa(xyz, feats, new_xyz, groups, fused=fused), fused=fused)
         if context is not None:
             h = torch.cat([h, context.to(h.dtype)], dim=-1)
