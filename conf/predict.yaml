@@ -28,8 +28,10 @@ window:
                            # predictions.npz (gap_*), not rows; null: one row per step whatever the span
 
 presence:                  # hysteresis on sigmoid(presence_logit), per hand
-  on_threshold: 0.6     # a hand turns on at p >= this
-  off_threshold: 0.4    # ... and off at p <= this
+  # null: the checkpoint's per-hand calibration (python -m ev2hands.calibrate_presence, docs/tracking.md)
+  # when it has one, else 0.6 / 0.4; a number sets both hands, [left, right] each
+  on_threshold: null    # a hand turns on at p >= this
+  off_threshold: null   # ... and off at p <= this
 
 smoothing:
   method: one_euro         # one_euro | kalman | none

@@ -203,3 +203,59 @@ def test_cli_writes_table_markdown_json_png(tmp_path, capsys) -> None:
     img = np.asarray(Image.open(out / "f.png"))
     assert img.shape[0] == 260 and img.shape[1] == 3 * 346 + 2 * 6
     assert main([str(tmp_path / "missing.npz")]) == 2
+
+
+def test_flicker_event_rate_locks_at_twice_the_light_frequency() -> None:
+    """A 100 Hz sinusoidal light: ON events on the rise, OFF on the fall; the event *rate* peaks at 200 Hz
+    (|d/dt sin|), which the 200 Hz row sees and the 100 Hz row (ON and OFF cancelling) does not."""
+    rng = np.random.default_rng(5)
+    t = rng.integers(0, 1_000_000, 600_000)
+    rate = np.abs(np.cos(2 * np.pi * 100 * t * 1e-6))  # |derivative| of the light
+    keep = rng.random(len(t)) < rate
+    t = t[keep]
+    p = np.where(np.cos(2 * np.pi * 100 * t * 1e-6) > 0, 1, -1)
+    st = event_statistics(_stream(rng.integers(0, W, len(t)), rng.integers(0, H, len(t)), t, p))
+    assert st["spectrum_peak_hz"] == pytest.approx(200.0, abs=1.0)
+    assert st["mains_locking_200hz"] == pytest.approx(1 / 3, abs=0.02)  # |E e^{2iφ}| under |cos φ| is 1/3
+    assert st["mains_locking_100hz"] < 0.02 and st["mains_locking_240hz"] < 0.02
+    assert st["spectrum_peak_below_50hz"] == 0.0 and st["spectrum_peak_hz_median"] == st["spectrum_peak_hz"]
+
+
+def test_dataset_spectrum_peak_median_and_motion_share() -> None:
+    """Sequences peaking at 20, 20 and 400 Hz: the mean peak (147 Hz) is none of them; the median is 20."""
+    from ev2hands.events.stats import aggregate_statistics
+
+    parts = []
+    for peak in (20.0, 20.0, 400.0):
+        part = dict.fromkeys(STAT_KEYS, 0.0)
+        part.update(num_events=1000.0, duration_s=1.0, width=W, height=H, spectrum_peak_hz=peak)
+        part["spectrum_peak_below_50hz"] = float(peak < 50)
+        parts.append(part)
+    agg = aggregate_statistics(parts)
+    assert agg["spectrum_peak_hz"] == pytest.approx(440 / 3)
+    assert agg["spectrum_peak_hz_median"] == 20.0
+    assert agg["spectrum_peak_below_50hz"] == pytest.approx(2 / 3)
+
+
+def test_cli_flip_y_reads_that_file_upside_down(tmp_path, capsys) -> None:
+    """``--flip-y FILE``: the frame of that source is mirrored top-bottom; a path not among the sources is
+    refused."""
+    from PIL import Image
+
+    from ev2hands.events.readers import write_events
+
+    rec = tmp_path / "top.npz"
+    n = 4000
+    rng = np.random.default_rng(0)
+    write_events(
+        rec, _stream(rng.integers(0, W, n), rng.integers(0, 20, n), np.arange(n) * 5, np.ones(n, int))
+    )
+    normal, flipped = tmp_path / "a.png", tmp_path / "b.png"
+    assert main([str(rec), "--png", str(normal)]) == 0
+    assert main([str(rec), "--flip-y", str(rec), "--png", str(flipped)]) == 0
+    a, b = np.asarray(Image.open(normal)), np.asarray(Image.open(flipped))
+    drawn_a = np.flatnonzero((a != 255).any(axis=(1, 2)))
+    drawn_b = np.flatnonzero((b != 255).any(axis=(1, 2)))
+    assert drawn_a.max() < 20 and drawn_b.min() >= H - 20  # rows 0..19 became rows 240..259
+    assert main([str(rec), "--flip-y", str(tmp_path / "other.npz")]) == 2
+    assert "not one of the sources" in capsys.readouterr().err

@@ -27,7 +27,7 @@ import functools
 import math
 import os
 import time
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -174,7 +174,9 @@ class Tracker:
         window_us, stride_us, min_events: window rule (Ev2Hands-R defaults 2000 µs, 1000 µs, 2048).
         batch_size: windows per network call.
         min_valid_events, max_span_us, max_event_age_us: validity rule (module docstring).
-        presence_on, presence_off: hysteresis thresholds on the presence probability.
+        presence_on, presence_off: hysteresis thresholds on the presence probability: one for both hands or
+            ``[left, right]`` (per-hand calibration, :mod:`ev2hands.predict.presence`); None: 0.6 / 0.4.
+            :meth:`from_checkpoint` takes them from a calibrated checkpoint when they are not given.
         smoothing: a :class:`SmoothingConfig` (or its fields as a mapping), default 1€.
         compute_vertices: also return meshes (hand model on the smoothed parameters): ``True`` for every
             step, an int ``n`` for every n-th step (window index), the other rows NaN.
@@ -200,8 +202,8 @@ class Tracker:
         min_valid_events: int = 256,
         max_span_us: int = 100_000,
         max_event_age_us: int = 10_000,
-        presence_on: float = 0.6,
-        presence_off: float = 0.4,
+        presence_on: float | Sequence[float] | None = 0.6,
+        presence_off: float | Sequence[float] | None = 0.4,
         smoothing: SmoothingConfig | Mapping[str, Any] | None = None,
         compute_vertices: bool | int = False,
         keep_points_every: int = 0,
@@ -222,7 +224,12 @@ class Tracker:
                 f"representation {name!r} gives {_REPRESENTATIONS[name]} input channels but the network "
                 f"takes {in_channels}: the checkpoint was trained on another representation"
             )
-        if not 0.0 <= presence_off <= presence_on <= 1.0:
+        from ev2hands.predict.presence import hysteresis_pair
+
+        presence_on = hysteresis_pair(presence_on, 0.6, "presence_on")
+        presence_off = hysteresis_pair(presence_off, 0.4, "presence_off")
+        on_arr, off_arr = np.broadcast_to(presence_on, 2), np.broadcast_to(presence_off, 2)
+        if not (np.all(off_arr >= 0.0) and np.all(off_arr <= on_arr) and np.all(on_arr <= 1.0)):
             raise ValueError(f"need 0 <= presence_off <= presence_on <= 1, got {presence_off}, {presence_on}")
         self.representation = rep
         self.num_points = int(rep.get("num_points", 2048))
@@ -237,7 +244,8 @@ class Tracker:
         self.batch_size = int(batch_size)
         self.min_valid_events, self.max_span_us = int(min_valid_events), int(max_span_us)
         self.max_event_age_us = int(max_event_age_us)
-        self.presence_on, self.presence_off = float(presence_on), float(presence_off)
+        self.presence_on: float | tuple[float, float] = presence_on
+        self.presence_off: float | tuple[float, float] = presence_off
         if isinstance(smoothing, SmoothingConfig):
             self.smoothing = smoothing
         else:
@@ -256,10 +264,23 @@ class Tracker:
     def from_checkpoint(
         cls, ckpt_path: str | os.PathLike[str], map_location: str = "cpu", **kwargs: Any
     ) -> Tracker:
-        """Build a tracker from a training checkpoint (``ev2hands.training.checkpoint.load_network``)."""
+        """Build a tracker from a training checkpoint (``ev2hands.training.checkpoint.load_network``).
+
+        Neither ``presence_on`` nor ``presence_off`` given (or both None): the checkpoint's per-hand
+        calibration (``hyper_parameters.presence_calibration``, :mod:`ev2hands.predict.presence`) when it
+        has one, else 0.6 / 0.4; one given: it, and the default for the other.
+        """
+        from ev2hands.predict.presence import calibration_from_hparams
         from ev2hands.training.checkpoint import load_network
 
         loaded = load_network(ckpt_path, map_location=map_location)
+        calibration = calibration_from_hparams(loaded.hparams, ckpt_path)
+        if (
+            calibration is not None
+            and kwargs.get("presence_on") is None
+            and kwargs.get("presence_off") is None
+        ):
+            kwargs["presence_on"], kwargs["presence_off"] = calibration.on, calibration.off
         kwargs.setdefault("device", map_location)
         kwargs.pop("map_location", None)
         return cls(loaded.net, loaded.representation, loaded.camera, **kwargs)
@@ -521,7 +542,8 @@ class Tracker:
     def _hysteresis(self, prob: np.ndarray, valid: np.ndarray) -> np.ndarray:
         """Vectorised two-threshold presence over a batch, carrying the state across batches."""
         B = len(prob)
-        code = np.where(prob >= self.presence_on, 1, np.where(prob <= self.presence_off, 0, -1))
+        on, off = np.asarray(self.presence_on), np.asarray(self.presence_off)  # () or (2,): per hand
+        code = np.where(prob >= on, 1, np.where(prob <= off, 0, -1))
         code[~valid] = 0
         code = np.concatenate([self._presence_state[None].astype(np.int64), code], axis=0)  # (B+1, 2)
         idx = np.where(code >= 0, np.arange(B + 1)[:, None], 0)

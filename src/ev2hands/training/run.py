@@ -369,14 +369,10 @@ def _module_from_checkpoint(checkpoint: Mapping[str, Any], path: Path) -> Any:
         ) from exc
 
 
-def evaluate(cfg: DictConfig) -> dict[str, float]:
-    """Re-test ``cfg.ckpt_path`` on ``cfg.data``'s test split into ``metrics.json`` and predictions.
-
-    The network and its representation come from the checkpoint (``cfg.representation`` is replaced by the
-    checkpoint's, so the data is encoded the way the network was trained), and so do the test windows
-    (``data.window``, ``count``, ...: see :data:`WINDOW_KEYS`) unless ``data_windows=config`` or the key is
-    given on the command line.
-    """
+def checkpoint_module_and_data(cfg: DictConfig) -> tuple[Any, Any]:
+    """``cfg.ckpt_path``'s module (weights loaded, every checkpoint check done before any data is read) and
+    ``cfg.data``'s datamodule encoding the data the way the checkpoint's network was trained (its
+    representation; its run's test windows unless ``data_windows=config`` or given on the command line)."""
     from hydra.utils import instantiate
 
     from .checkpoint import load_weights, network_state_dict, read_checkpoint
@@ -403,6 +399,21 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     data_node._set_parent(cfg)  # interpolations such as ${seed} still resolve against the root
     datamodule = instantiate(data_node)
     datamodule.prepare_data()
+    return module, datamodule
+
+
+def evaluate(cfg: DictConfig) -> dict[str, float]:
+    """Re-test ``cfg.ckpt_path`` on ``cfg.data``'s test split into ``metrics.json`` and predictions.
+
+    The network and its representation come from the checkpoint (``cfg.representation`` is replaced by the
+    checkpoint's, so the data is encoded the way the network was trained), and so do the test windows
+    (``data.window``, ``count``, ...: see :data:`WINDOW_KEYS`) unless ``data_windows=config`` or the key is
+    given on the command line.
+    """
+    from hydra.utils import instantiate
+
+    checkpoint_path = Path(str(cfg.ckpt_path))
+    module, datamodule = checkpoint_module_and_data(cfg)
     output_dir = Path(cfg.output_dir) if cfg.get("output_dir") else checkpoint_path.parent.parent / "eval"
     output_dir.mkdir(parents=True, exist_ok=True)
     loggers = _instantiate_dict(cfg.get("logger"), "logger")

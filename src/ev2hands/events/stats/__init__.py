@@ -40,7 +40,11 @@ ISOLATION_US = 5000
 HOT_FACTOR = 10.0
 HOT_MIN_RATE_HZ = 20.0
 HOT_MIN_SPREAD = 0.5
-MAINS_HZ = (100.0, 120.0)
+MAINS_HZ = (100.0, 120.0, 200.0, 240.0)
+"""Phase-locking frequencies (Hz): 100 / 120 Hz light flicker (50 / 60 Hz mains), and twice that, where
+the *event rate* of a sinusoidal flicker peaks (ON events on the rise, OFF on the fall of every period)."""
+MOTION_BAND_HZ = 50.0
+"""A spectrum peak below this is counted as motion (real hand and body motion: ~20 Hz)."""
 
 # key → (description with unit, format)
 STAT_DOC: dict[str, tuple[str, str]] = {
@@ -71,8 +75,12 @@ STAT_DOC: dict[str, tuple[str, str]] = {
     "hot_pixel_event_share": ("share of events from hot pixels", "{:.3g}"),
     "spectrum_peak_hz": ("event-rate spectrum: strongest peak (Hz)", "{:.1f}"),
     "spectrum_peak_ratio": ("  its power / mean power (20-500 Hz)", "{:.3g}"),
+    "spectrum_peak_hz_median": ("  strongest peak, median over sequences (Hz)", "{:.1f}"),
+    "spectrum_peak_below_50hz": ("  share of sequences whose peak is < 50 Hz (motion)", "{:.2f}"),
     "mains_locking_100hz": ("phase locking to 100 Hz (vector strength)", "{:.3f}"),
     "mains_locking_120hz": ("phase locking to 120 Hz (vector strength)", "{:.3f}"),
+    "mains_locking_200hz": ("phase locking to 200 Hz (100 Hz flicker's event rate)", "{:.3f}"),
+    "mains_locking_240hz": ("phase locking to 240 Hz (120 Hz flicker's event rate)", "{:.3f}"),
     "column_even_odd_imbalance": ("(even − odd column events) / all", "{:+.3f}"),
 }
 STAT_KEYS = tuple(STAT_DOC)
@@ -258,6 +266,9 @@ _BY_TIME = (
     "spectrum_peak_ratio",
     "mains_locking_100hz",
     "mains_locking_120hz",
+    "mains_locking_200hz",
+    "mains_locking_240hz",
+    "spectrum_peak_below_50hz",
     "isolated_rate_hz_per_pixel",
 )
 
@@ -268,7 +279,9 @@ def aggregate_statistics(parts: list[dict[str, float]]) -> dict[str, float]:
     Totals are summed and the rates recomputed from them; window, hot-pixel, spectrum and isolated-rate
     statistics are duration-weighted means over the recordings (``hot_pixels`` = mean count per recording:
     each synthetic sequence draws its own hot pixels); per-event statistics (ON fraction, intervals,
-    isolated share, flips, ...) are event-weighted means. NaNs are left out of the means.
+    isolated share, flips, ...) are event-weighted means. ``spectrum_peak_hz_median`` is the
+    duration-weighted median of the recordings' peaks (a mean of peak frequencies, ``spectrum_peak_hz``,
+    mixes 20 Hz motion with 200 Hz flicker into a frequency none of them has). NaNs are left out.
     """
     if not parts:
         raise ValueError("event_statistics: no sequence with events to measure")
@@ -284,12 +297,27 @@ def aggregate_statistics(parts: list[dict[str, float]]) -> dict[str, float]:
         values = np.array([p.get(key, float("nan")) for p in parts], dtype=np.float64)
         weights = t_w if key in _BY_TIME else e_w
         ok = np.isfinite(values)
-        out[key] = float(np.average(values[ok], weights=weights[ok])) if ok.any() else float("nan")
+        if not ok.any():
+            out[key] = float("nan")
+        elif key == "spectrum_peak_hz_median":
+            values = np.array([p.get("spectrum_peak_hz", float("nan")) for p in parts], dtype=np.float64)
+            ok = np.isfinite(values)
+            out[key] = _weighted_median(values[ok], t_w[ok])
+        else:
+            out[key] = float(np.average(values[ok], weights=weights[ok]))
     return out
 
 
+def _weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    """The smallest value whose cumulative weight reaches half the total."""
+    order = np.argsort(values, kind="stable")
+    cum = np.cumsum(weights[order])
+    return float(values[order][np.searchsorted(cum, 0.5 * cum[-1])])
+
+
 def _spectrum(t_rel: np.ndarray, span_us: int) -> dict[str, float]:
-    """Strongest peak of the 1 kHz-binned event-rate spectrum in 20–500 Hz and mains phase locking."""
+    """Strongest peak of the 1 kHz-binned event-rate spectrum in 20–500 Hz and phase locking at
+    :data:`MAINS_HZ`."""
     res: dict[str, float] = {}
     nbins = span_us // 1000 + 1
     if nbins >= 64:
@@ -303,6 +331,9 @@ def _spectrum(t_rel: np.ndarray, span_us: int) -> dict[str, float]:
             res["spectrum_peak_ratio"] = float(power[k] / power[band].mean())
     res.setdefault("spectrum_peak_hz", float("nan"))
     res.setdefault("spectrum_peak_ratio", float("nan"))
+    res["spectrum_peak_hz_median"] = res["spectrum_peak_hz"]
+    peak = res["spectrum_peak_hz"]
+    res["spectrum_peak_below_50hz"] = float(peak < MOTION_BAND_HZ) if np.isfinite(peak) else float("nan")
     ts = t_rel * 1e-6
     for f in MAINS_HZ:
         phase = 2.0 * np.pi * f * ts

@@ -2,8 +2,10 @@
 
 Sources: event files (any format ``ev2hands.events.read_events`` reads) or synthetic dataset directories
 (``DIR``, ``DIR:split``, ``DIR:split:action``; ``--per split|action`` expands every directory given).
-Prints a plain table; ``--markdown F`` / ``--json F`` / ``--png F`` also write a Markdown table, a JSON
-``{source: {stat: value}}`` and a panel of 10 ms event frames side by side.
+``--flip-y FILE`` (repeatable) reads that event file with ``flip_y=True`` (a bottom-left pixel origin, e.g.
+the jAER ``.npy`` of EDAT24; it changes only the frames of ``--png``). Prints a plain table; ``--markdown F``
+/ ``--json F`` / ``--png F`` also write a Markdown table, a JSON ``{source: {stat: value}}`` and a panel of
+10 ms event frames side by side.
 """
 
 from __future__ import annotations
@@ -37,6 +39,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--per", choices=("none", "split", "action"), default="none")
     parser.add_argument("--max-events", type=int, default=None, help="use only the first N events")
+    parser.add_argument(
+        "--flip-y",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="read this event file with flip_y=True (bottom-left origin); repeatable",
+    )
     parser.add_argument("--markdown", type=Path, default=None)
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--png", type=Path, default=None, help="10 ms event frames side by side")
@@ -47,10 +56,15 @@ def main(argv: list[str] | None = None) -> int:
             specs.extend(dataset_sources(spec, args.per))
         else:
             specs.append(spec)
+    flipped = {str(Path(f)) for f in args.flip_y}
+    unknown = sorted(flipped - {str(Path(s)) for s in specs})
+    if unknown:
+        print(f"error: --flip-y {unknown[0]}: not one of the sources given", file=sys.stderr)
+        return 2
     columns, sources = {}, []
     for spec in specs:
         try:
-            src = load_source(spec)
+            src = load_source(spec, **({"flip_y": True} if str(Path(spec)) in flipped else {}))
             stats = event_statistics(src, max_events=args.max_events)
         except (ValueError, OSError) as err:
             print(f"error: {err}", file=sys.stderr)

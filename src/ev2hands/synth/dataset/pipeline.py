@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from ev2hands.synth.render.camera import PinholeCamera
-from ev2hands.synth.render.sampling import adaptive_sample_times
+from ev2hands.synth.render.sampling import adaptive_sample_times, jittered_grid
 from ev2hands.synth.render.scene import FrameGeometry, Scene, SceneConfig
 
 __all__ = [
@@ -41,6 +41,8 @@ __all__ = [
 
 #: Sub-frames rendered between two event-count checks of ``stop_after_events``.
 STOP_BATCH = 4
+_GRID_SPAWN_KEY = 0x6A17
+"""Spawn-key suffix of the sub-frame grid jitter stream (independent of the scene and simulator seeds)."""
 
 GT_KEYS = ("joints", "present", "global_orient", "hand_pose", "betas", "transl")
 
@@ -96,6 +98,10 @@ class SamplingConfig:
     max_log_brightness_step: float = 0.05
     chunk_us: int = 20_000
     esim_batch: int = 16
+    grid_jitter: float = 0.0
+    """0–1: jitter of the starting sub-frame grid and of the chunk bounds (fractions of a step), drawn per
+    sequence; 0 = the fixed 5 ms / 20 ms lattice (which shows as a 200/400 Hz line in the event-rate
+    spectrum, docs/sim_to_real.md). Not in conf/generate.yaml, so set it with ``+sampling.grid_jitter=1``."""
 
     @classmethod
     def from_dict(cls, values: Any) -> SamplingConfig:
@@ -273,7 +279,15 @@ def iter_sequence(
     )
     gt_all = motion.timestamps(gt_rate_hz)
     gt_whole = _gt_fields(models, motion, gt_all) if gt_at_once and gt_all.size else None
-    bounds = np.unique(np.append(np.arange(0, duration, sampling_cfg.chunk_us, dtype=np.int64), duration))
+    grid_rng = None
+    if sampling_cfg.grid_jitter > 0.0:  # its own stream: the scene and sensor draws stay as without jitter
+        root = _seed_sequence(seed)
+        grid_rng = np.random.default_rng(
+            np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, _GRID_SPAWN_KEY))
+        )
+        bounds = jittered_grid(0, duration, sampling_cfg.chunk_us, sampling_cfg.grid_jitter, grid_rng)
+    else:
+        bounds = np.unique(np.append(np.arange(0, duration, sampling_cfg.chunk_us, dtype=np.int64), duration))
 
     def to_log(rgb: np.ndarray) -> np.ndarray:
         return log_intensity(bayer_mosaic_rggb(rgb), eps=esim_cfg.log_eps)
@@ -291,6 +305,8 @@ def iter_sequence(
             max_step_us=sampling_cfg.max_step_us,
             brightness=scene.lights.brightness if scene_cfg.light_drift else None,
             max_log_brightness_step=sampling_cfg.max_log_brightness_step,
+            grid_jitter=sampling_cfg.grid_jitter,
+            rng=grid_rng,
         )
         stats["sampling_s"] += time.perf_counter() - t0
         stats["num_unresolved"] += res.num_unresolved

@@ -4,6 +4,11 @@ ESIM's flow criterion with *known* flow (building_blocks §2.6): sub-frame times
 point moves more than ``max_px`` pixels between consecutive sub-frames, and (optionally) no brightness
 scalar changes by more than ``max_log_brightness_step`` in log units, with ``min_step_us``/``max_step_us``
 limits. The motion is evaluated exactly at every candidate time (no flow estimation).
+
+``grid_jitter`` (0–1, default 0) moves the points of the starting grid by up to ±``grid_jitter``/2 of a
+step, so the sub-frame times do not form a fixed ``1/max_step_us`` lattice: the simulator stamps a few %
+more events late than early in each sub-frame interval, which on a lattice puts a line at 200 Hz (and
+400 Hz) into the event-rate spectrum (docs/sim_to_real.md, "Event-rate spectrum").
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SamplingResult", "adaptive_sample_times", "interval_costs"]
+__all__ = ["SamplingResult", "adaptive_sample_times", "interval_costs", "jittered_grid"]
 
 TrackFn = Callable[[np.ndarray], np.ndarray]
 """``track(t_us (N,) int64) -> (N, P, 2)`` float pixel positions; NaN for points that do not exist at t."""
@@ -70,6 +75,31 @@ def interval_costs(
     return cost, disp, dlogb
 
 
+def jittered_grid(
+    t_start_us: int, t_end_us: int, max_step_us: int, grid_jitter: float, rng: np.random.Generator | None
+) -> np.ndarray:
+    """Strictly increasing int64 µs grid from ``t_start_us`` to ``t_end_us`` (both included), no step longer
+    than ``max_step_us``.
+
+    ``grid_jitter`` = 0: the uniform grid of ``ceil(span / max_step_us)`` steps. ``grid_jitter`` = j > 0: the
+    uniform grid of step ``s ≤ max_step_us / (1 + j)`` with every inner point moved by a uniform offset in
+    ``±j·s/2`` (drawn from ``rng``), so consecutive grids share no common period and no step exceeds
+    ``max_step_us``.
+    """
+    if not 0.0 <= grid_jitter <= 1.0:
+        raise ValueError(f"grid_jitter must be in [0, 1], got {grid_jitter}")
+    span = t_end_us - t_start_us
+    margin_us = 2.0 if grid_jitter > 0.0 else 0.0  # rounding to µs moves a jittered point by ≤ 0.5 µs
+    num_steps = max(1, int(np.ceil((span * (1.0 + grid_jitter) + margin_us) / max_step_us)))
+    grid = np.linspace(t_start_us, t_end_us, num_steps + 1)
+    if grid_jitter > 0.0 and num_steps > 1:
+        if rng is None:
+            raise ValueError("grid_jitter > 0 needs a random generator (rng)")
+        grid[1:-1] += rng.uniform(-0.5, 0.5, size=num_steps - 1) * (grid_jitter * span / num_steps)
+    times = np.unique(grid.round().astype(np.int64))
+    return times[(times >= t_start_us) & (times <= t_end_us)]
+
+
 def adaptive_sample_times(
     track: TrackFn,
     t_start_us: int,
@@ -81,13 +111,16 @@ def adaptive_sample_times(
     brightness: BrightnessFn | None = None,
     max_log_brightness_step: float = 0.05,
     max_iterations: int = 30,
+    grid_jitter: float = 0.0,
+    rng: np.random.Generator | None = None,
 ) -> SamplingResult:
     """Choose sub-frame times in ``[t_start_us, t_end_us]`` so every interval satisfies the motion bounds.
 
     Starts from a uniform grid with step ``max_step_us`` and repeatedly splits every violating interval into
     ``ceil(cost·1.1)`` equal parts (evaluating ``track``/``brightness`` only at the new times), never below
     ``min_step_us``. Because the motion is re-evaluated at the refined times, the bound is certified on the
-    returned samples (not extrapolated from a coarse flow estimate).
+    returned samples (not extrapolated from a coarse flow estimate). ``grid_jitter`` / ``rng``: the
+    starting grid is :func:`jittered_grid` (0: the uniform grid, as before).
     """
     t_start_us, t_end_us = int(t_start_us), int(t_end_us)
     if t_end_us <= t_start_us:
@@ -108,8 +141,7 @@ def adaptive_sample_times(
             bri = np.asarray(brightness(t), dtype=np.float64).reshape(t.shape[0], -1)
         return pts, bri
 
-    num_steps = max(1, int(np.ceil((t_end_us - t_start_us) / max_step_us)))
-    times = np.unique(np.linspace(t_start_us, t_end_us, num_steps + 1).round().astype(np.int64))
+    times = jittered_grid(t_start_us, t_end_us, max_step_us, grid_jitter, rng)
     points, bright = evaluate(times)
     evaluations = times.size
     for _ in range(max_iterations):
