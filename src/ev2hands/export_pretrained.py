@@ -1,8 +1,9 @@
-"""``python -m ev2hands.export_pretrained CKPT [--output FILE] [--card FILE] [--metrics FILE]``.
+"""``python -m ev2hands.export_pretrained CKPT [--output F] [--card F] [--metrics F] [--presence F]``.
 
 Writes the shipped weights-only model (default ``src/ev2hands/pretrained/model.pt``) from a training
 checkpoint and regenerates the numbers-and-hash section of its ``MODEL_CARD.md`` from the run's
-``metrics.json`` (docs/pretrained.md).
+``metrics.json`` (docs/pretrained.md). ``--presence presence_calibration.json`` (from ``python -m
+ev2hands.calibrate_presence``) stores per-hand presence thresholds that the tracker uses (docs/tracking.md).
 """
 
 from __future__ import annotations
@@ -21,9 +22,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--output", default=None, help="weights-only file (default: the package's model.pt)")
     parser.add_argument("--card", default=None, help="model card (default: MODEL_CARD.md beside --output)")
     parser.add_argument("--metrics", default=None, help="metrics.json (default: beside the checkpoint)")
+    parser.add_argument(
+        "--presence",
+        default=None,
+        help="presence_calibration.json of python -m ev2hands.calibrate_presence (per-hand thresholds)",
+    )
     args = parser.parse_args(argv)
     try:
-        result = export_pretrained(args.ckpt, args.output, args.card, args.metrics)
+        result = export_pretrained(args.ckpt, args.output, args.card, args.metrics, args.presence)
     except user_error_types() as exc:
         return print_user_error("ev2hands.export_pretrained", exc)
     print(f"wrote {result['path']} ({result['bytes']:,} bytes, sha256 {result['sha256']})")

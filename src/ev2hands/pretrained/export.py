@@ -47,6 +47,7 @@ KEPT_HPARAMS = (
     "representation",
     "camera",
     "presence_threshold",
+    "presence_calibration",
     "run",
 )
 #: Test metrics shown in the card, with their labels.
@@ -129,7 +130,8 @@ def generated_card_section(
         f"- input: representation `{rep.get('name')}`, {rep.get('num_points')} points, counts "
         f"`{rep.get('counts')}`; training camera "
         + (f"{cam.get('width')}×{cam.get('height')}, fx = {cam['K'][0][0]:.2f} px" if cam else "DAVIS346")
-        + f"; presence threshold {hparams.get('presence_threshold')}",
+        + f"; presence threshold {hparams.get('presence_threshold')}"
+        + _calibration_note(hparams.get("presence_calibration")),
         f"- run: `{run_info.get('name', (hparams.get('run') or {}).get('name', '–'))}`, data "
         f"`{data.get('root', '–')}`, seed {run_info.get('seed', '–')}",
         "",
@@ -155,6 +157,19 @@ def generated_card_section(
     return "\n".join(lines)
 
 
+def _calibration_note(calibration: Any) -> str:
+    """`` (calibrated per hand: ...)`` for the card, or nothing."""
+    if not isinstance(calibration, Mapping):
+        return ""
+    on, off = calibration.get("on") or ["?", "?"], calibration.get("off") or ["?", "?"]
+    src = calibration.get("source") or {}
+    return (
+        f" (tracker: calibrated per hand, rule `{calibration.get('rule')}` on {src.get('num_windows', '?')} "
+        f"`{src.get('split', '?')}` windows of `{src.get('data_root', '?')}`: left off/on "
+        f"{_number(off[0])}/{_number(on[0])}, right {_number(off[1])}/{_number(on[1])})"
+    )
+
+
 DEFAULT_CARD_HEAD = """# Model card: the shipped ev2hands model
 
 (Describe here the data the model saw, the hand model it assumes and what it is not; the section below is
@@ -176,6 +191,7 @@ def export_pretrained(
     output: str | os.PathLike[str] | None = None,
     card: str | os.PathLike[str] | None = None,
     metrics: str | os.PathLike[str] | None = None,
+    presence: str | os.PathLike[str] | None = None,
 ) -> dict[str, Any]:
     """Write the weights-only model ``output`` and regenerate ``card``'s generated section.
 
@@ -186,6 +202,9 @@ def export_pretrained(
         card: the model card (default: ``MODEL_CARD.md`` beside ``output``); its text outside the markers
             is kept (a new card gets a stub head).
         metrics: the run's ``metrics.json`` (default: found beside the checkpoint or in its run folder).
+        presence: a ``presence_calibration.json`` of ``python -m ev2hands.calibrate_presence``, stored as
+            ``hyper_parameters.presence_calibration`` (the tracker's per-hand thresholds); default: the
+            checkpoint's own calibration, if any.
 
     Returns:
         ``{"path", "sha256", "bytes", "card", "metrics"}``. Raises ``ValueError`` when the file would exceed
@@ -203,6 +222,13 @@ def export_pretrained(
     hparams = {
         k: checkpoint["hyper_parameters"][k] for k in KEPT_HPARAMS if k in checkpoint["hyper_parameters"]
     }
+    from ev2hands.predict.presence import HPARAM_KEY, PresenceCalibration
+
+    if presence is not None:
+        calibration = PresenceCalibration.from_dict(_read_json(Path(presence)), str(presence))
+        hparams[HPARAM_KEY] = calibration.to_dict()
+    elif HPARAM_KEY in hparams:
+        PresenceCalibration.from_dict(hparams[HPARAM_KEY], f"{source}: field 'hyper_parameters.{HPARAM_KEY}'")
     shipped = {
         "state_dict": {
             NET_PREFIX + k: v.detach().cpu().contiguous() for k, v in loaded.net.state_dict().items()
