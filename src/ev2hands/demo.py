@@ -11,6 +11,11 @@
 5. Tracks one synthetic test sequence with the trained model at 1 kHz (the streaming tracker, as on a
    recording) into ``<out>/tracking/``: ``predictions.npz`` and a video with the ground truth beside the
    prediction.
+6. Tracks the shared real one-hand recording (EDAT24 ``place``, DAVIS240C, read with ``flip_y=True``) with
+   the shipped pretrained model (``ev2hands.pretrained_checkpoint()``) into ``<out>/tracking_real/``:
+   ``predictions.npz``, ``video.gif`` (projected skeletons over the events) and ``summary.json`` (presence
+   rates, label-free agreement). The recording is looked for in ``$EV2HANDS_REAL_EVENTS_DIR``, else
+   ``../shared/real_events`` beside the repository; without it the step is skipped with one message.
 """
 
 from __future__ import annotations
@@ -36,8 +41,12 @@ __all__ = [
     "render_hand_poses",
     "run_demo",
     "simulate_clip",
+    "track_real_recording",
     "train_quickstart",
 ]
+
+#: The shared real recording of step 6, relative to the real-recordings folder (a jAER ``.npy``, y up).
+REAL_RECORDING = Path("edat24_place_davis240c") / "place_example_events.npy"
 
 #: Named finger poses as PCA coefficients of the stand-in model (component 0 curls all fingers, 1 spreads
 #: them, 2 opposes the thumb, 3-6 curl index/middle/ring/pinky; see docs/hand_model.md).
@@ -226,6 +235,37 @@ def track_test_sequence(out_dir: Path, data_root: Path, ckpt_path: Path, sequenc
     return track_recording(recording.events_path, ckpt_path, out_dir, gt=recording.gt, video="video.gif")
 
 
+def real_events_dir() -> Path:
+    """``$EV2HANDS_REAL_EVENTS_DIR``, else ``../shared/real_events`` beside the repository checkout."""
+    env = os.environ.get("EV2HANDS_REAL_EVENTS_DIR")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2].parent / "shared" / "real_events"
+
+
+def track_real_recording(out_dir: Path, real_dir: Path | None = None, ckpt_path: Path | None = None) -> Any:
+    """Step 6: track the shared one-hand DAVIS240C recording (``flip_y=True``) with the shipped model into
+    ``out_dir`` (``predictions.npz``, ``video.gif``, ``summary.json``). Returns the tracker's outputs, or
+    None (after printing one line saying where it looked) when the recording is not there."""
+    from ev2hands.predict import track_recording
+    from ev2hands.pretrained import checkpoint_label, pretrained_checkpoint
+
+    path = (real_events_dir() if real_dir is None else Path(real_dir)) / REAL_RECORDING
+    if not path.is_file():
+        print(
+            f"\nreal recording: skipped, {path} not found "
+            f"(set EV2HANDS_REAL_EVENTS_DIR to the folder holding "
+            f"{REAL_RECORDING.parent}/)",
+            flush=True,
+        )
+        return None
+    ckpt = pretrained_checkpoint() if ckpt_path is None else Path(ckpt_path)
+    print(f"\ntracking the real recording {path} (flip_y=true) with {checkpoint_label(ckpt)}", flush=True)
+    return track_recording(
+        path, ckpt, out_dir, video="video.gif", read_options={"flip_y": True}, progress=False
+    )
+
+
 def format_comparison(metrics: dict[str, float]) -> str:
     """Model vs mean-pose baseline, one metric a line."""
     rows = [("R-AUC (0-100 mm)", "r_auc", True), ("RR-AUC (0-100 mm)", "rr_auc", True),
@@ -270,6 +310,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument(
         "--skip-track", action="store_true", help="do not track a test sequence after training"
     )
+    parser.add_argument(
+        "--skip-real", action="store_true", help="do not track the shared real recording at the end"
+    )
     parser.add_argument("overrides", nargs="*", help="extra training overrides, e.g. trainer.max_steps=300")
     args = parser.parse_args(argv)
     if args.action not in ACTIONS:
@@ -311,6 +354,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     if not args.skip_track:
         tracked = track_test_sequence(args.out / "tracking", data_root, run_dir / "model.ckpt")
         print(tracked.summary())
+    if not args.skip_real:
+        real = track_real_recording(args.out / "tracking_real")
+        if real is not None:
+            print(real.summary())
     print(f"  done in {time.perf_counter() - start:.1f} s")
 
 
