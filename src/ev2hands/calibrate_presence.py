@@ -81,6 +81,7 @@ def calibrate(cfg: DictConfig) -> dict[str, Any]:
     result = calibrate_presence(
         logits, present, rule=str(cfg.rule), max_false_positive_rate=float(cfg.max_false_positive_rate),
         hysteresis_logit=float(cfg.hysteresis_logit),
+        min_balanced_accuracy=float(cfg.min_balanced_accuracy),
         source={"checkpoint": checkpoint_label(ckpt), "data_root": str(cfg.data.get("root")),
                 "split": str(cfg.split), "num_windows": len(logits)},
     )  # fmt: skip

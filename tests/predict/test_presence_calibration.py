@@ -164,6 +164,7 @@ def test_calibrate_presence_command_on_a_dataset_writes_the_thresholds_the_track
             cfg = compose("calibrate_presence", overrides=[
                 f"ckpt_path={ckpt}", f"data.root={root}", "data.num_workers=0", "data.batch_size=2",
                 f"output_dir={out}", f"write_checkpoint={tmp_path / 'calibrated.ckpt'}",
+                "min_balanced_accuracy=0",  # an untrained network: calibrate whatever its head separates
             ])  # fmt: skip
     finally:
         GlobalHydra.instance().clear()
@@ -172,7 +173,7 @@ def test_calibrate_presence_command_on_a_dataset_writes_the_thresholds_the_track
     assert saved == written
     logits, present = split_presence_logits(*checkpoint_module_and_data(cfg), "val")
     assert present[:, 0].any() and not present[:, 0].all() and present[:, 1].all()
-    direct = calibrate_presence(logits, present)
+    direct = calibrate_presence(logits, present, min_balanced_accuracy=0.0)
     assert saved["thresholds"] == pytest.approx(list(direct.thresholds))
     assert saved["hands"][0]["status"] == "calibrated"
     assert saved["hands"][1]["status"].startswith("kept the default")  # no absent right-hand windows
@@ -180,3 +181,20 @@ def test_calibrate_presence_command_on_a_dataset_writes_the_thresholds_the_track
     tracker = Tracker.from_checkpoint(tmp_path / "calibrated.ckpt")
     assert tracker.presence_on == pytest.approx(tuple(saved["on"]))
     assert tracker.presence_off == pytest.approx(tuple(saved["off"]))
+
+
+def test_an_uninformative_presence_head_keeps_the_default() -> None:
+    """Logits that do not depend on presence (a saturated head): the best balanced accuracy is ~0.5, and a
+    threshold fitted to that noise would switch the hand off; the default is kept and the status says so."""
+    rng = np.random.default_rng(1)
+    logits = rng.normal(5.0, 0.3, (400, 2))
+    present = rng.random((400, 2)) < 0.5
+    cal = calibrate_presence(logits, present)
+    for h in range(2):
+        assert cal.thresholds[h] == pytest.approx(0.5)
+        assert "does not separate" in cal.hands[h]["status"]
+        assert cal.hands[h]["balanced_accuracy"] < 0.6
+    # the fpr rule still honours its bound (the user asked for it), whatever the head
+    fpr_cal = calibrate_presence(logits, present, rule="fpr", max_false_positive_rate=0.1)
+    theta = fpr_cal.hands[0]["threshold_logit"]
+    assert (logits[~present[:, 0], 0] >= theta).mean() <= 0.1 and fpr_cal.hands[0]["status"] == "calibrated"

@@ -11,6 +11,8 @@ threshold on labelled validation windows:
   (single-hand and hand-free clips are 10-25 % of them), so plain accuracy would be maximised by calling the
   hand present almost always, which is the failure to fix; balanced accuracy weighs a missed hand and a
   phantom hand equally whatever the mix.
+  A hand whose best balanced accuracy stays below ``min_balanced_accuracy`` (0.6) keeps the default:
+  its presence head does not tell the windows apart, and a threshold fitted to noise would switch it off.
 * ``rule="fpr"``: the lowest threshold whose false-positive rate on the absent windows is at most
   ``max_false_positive_rate`` (the most hands found with at most that share of phantom hands), for when
   phantom hands on hand-free scenes cost more than missed ones.
@@ -37,6 +39,7 @@ import numpy as np
 
 __all__ = [
     "DEFAULT_HYSTERESIS_LOGIT",
+    "DEFAULT_MIN_BALANCED_ACCURACY",
     "HPARAM_KEY",
     "RULES",
     "PresenceCalibration",
@@ -48,6 +51,8 @@ __all__ = [
 RULES = ("balanced_accuracy", "fpr")
 HPARAM_KEY = "presence_calibration"
 """The checkpoint ``hyper_parameters`` key holding :meth:`PresenceCalibration.to_dict`."""
+DEFAULT_MIN_BALANCED_ACCURACY = 0.6
+"""Below this best balanced accuracy a hand keeps the default threshold (``balanced_accuracy`` rule)."""
 DEFAULT_HYSTERESIS_LOGIT = math.log(1.5)
 """Half-width of the hysteresis band in logit units: θ = 0.5 gives off / on = 0.4 / 0.6."""
 HANDS = ("left", "right")
@@ -168,6 +173,7 @@ def calibrate_presence(
     max_false_positive_rate: float = 0.05,
     hysteresis_logit: float = DEFAULT_HYSTERESIS_LOGIT,
     default_threshold: float = 0.5,
+    min_balanced_accuracy: float = DEFAULT_MIN_BALANCED_ACCURACY,
     source: Mapping[str, Any] | None = None,
 ) -> PresenceCalibration:
     """Per-hand presence thresholds from validation windows.
@@ -180,7 +186,10 @@ def calibrate_presence(
         max_false_positive_rate: the ``"fpr"`` rule's bound on the absent windows' false-positive rate.
         hysteresis_logit: half-width of the tracker's on / off band around the threshold (logit units, ≥ 0).
         default_threshold: kept (with a ``status`` saying why) for a hand without both present and absent
-            windows, where no threshold can be chosen.
+            windows, where no threshold can be chosen, and (``balanced_accuracy`` rule) for a hand whose best
+            balanced accuracy is below ``min_balanced_accuracy``: a presence head that cannot tell present
+            from absent windows would otherwise get a threshold fitted to noise (often one that switches the
+            hand off nearly always).
         source: recorded as is (checkpoint, data, split).
 
     Returns:
@@ -210,6 +219,10 @@ def calibrate_presence(
         raise ValueError(
             f"calibrate_presence: hysteresis_logit must be finite and >= 0, got {hysteresis_logit}"
         )
+    if not 0.0 <= min_balanced_accuracy <= 1.0:
+        raise ValueError(
+            f"calibrate_presence: min_balanced_accuracy must be in [0, 1], got {min_balanced_accuracy}"
+        )
     if not 0.0 < default_threshold < 1.0:
         raise ValueError(f"calibrate_presence: default_threshold must be in (0, 1), got {default_threshold}")
     thresholds, on, off, hands = [], [], [], []
@@ -225,15 +238,20 @@ def calibrate_presence(
         else:
             cand = _candidates(scores)
             tpr, fpr = _rates(scores, labels, cand)
+            balanced = 0.5 * (tpr + 1.0 - fpr)
             if rule == "balanced_accuracy":
-                k = int(np.argmax(0.5 * (tpr + 1.0 - fpr)))
+                k = int(np.argmax(balanced))
             else:
                 k = int(np.flatnonzero(fpr <= max_false_positive_rate + 1e-12)[0])
             theta_logit = float(cand[k])
-            info.update(
-                tpr=float(tpr[k]), fpr=float(fpr[k]), balanced_accuracy=float(0.5 * (tpr[k] + 1 - fpr[k]))
-            )
+            info.update(tpr=float(tpr[k]), fpr=float(fpr[k]), balanced_accuracy=float(balanced[k]))
             info["status"] = "calibrated"
+            if rule == "balanced_accuracy" and balanced[k] < min_balanced_accuracy:
+                theta_logit = math.log(default_threshold / (1.0 - default_threshold))
+                info["status"] = (
+                    f"kept the default {default_threshold}: the presence head does not separate present from "
+                    f"absent windows (best balanced accuracy {balanced[k]:.3f} < {min_balanced_accuracy})"
+                )
         info["threshold_logit"] = theta_logit
         thresholds.append(_sigmoid(theta_logit))
         on.append(_sigmoid(theta_logit + hysteresis_logit))
