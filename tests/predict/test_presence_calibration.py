@@ -198,3 +198,17 @@ def test_an_uninformative_presence_head_keeps_the_default() -> None:
     fpr_cal = calibrate_presence(logits, present, rule="fpr", max_false_positive_rate=0.1)
     theta = fpr_cal.hands[0]["threshold_logit"]
     assert (logits[~present[:, 0], 0] >= theta).mean() <= 0.1 and fpr_cal.hands[0]["status"] == "calibrated"
+
+
+def test_predict_config_thresholds_as_hydra_lists_reach_the_tracker() -> None:
+    """``presence.on_threshold=[0.55,0.7]`` on the command line: a ListConfig, read as (left, right)."""
+    from omegaconf import OmegaConf
+
+    from ev2hands.predict.presence import hysteresis_pair
+
+    node = OmegaConf.create({"on": [0.55, 0.7], "off": 0.3, "none": None})
+    assert hysteresis_pair(node.on, 0.6, "presence_on") == (0.55, 0.7)
+    assert hysteresis_pair(node.off, 0.4, "presence_off") == 0.3
+    assert hysteresis_pair(node.none, 0.4, "presence_off") == 0.4
+    with pytest.raises(ValueError, match="presence_on: expected a probability or two"):
+        hysteresis_pair([0.1, 0.2, 0.3], 0.6, "presence_on")
