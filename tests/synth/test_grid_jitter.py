@@ -69,3 +69,31 @@ def test_sequence_with_jitter_leaves_the_lattice_and_keeps_the_scene() -> None:
     # the same scene and motion: the event counts agree within a few %, the GT is identical
     assert abs(jitter.events.size - plain.events.size) < 0.05 * plain.events.size
     assert np.array_equal(jitter.gt["joints"], plain.gt["joints"])
+
+
+def _fifths(events: np.ndarray, subframe_t: np.ndarray) -> np.ndarray:
+    """Share of events in each fifth of the sub-frame interval that holds them."""
+    t = events["t"]
+    k = np.clip(np.searchsorted(subframe_t, t, side="left") - 1, 0, len(subframe_t) - 2)
+    u = (t - subframe_t[k]) / (subframe_t[k + 1] - subframe_t[k])
+    return np.histogram(u, bins=5, range=(0.0, 1.0))[0] / len(u)
+
+
+def test_optical_blur_refills_the_start_of_each_subframe_interval() -> None:
+    """Point-sampled edges switch a pixel within one sub-frame interval; from a reference at the pixel's
+    own level the first event then waits for C / jump of the interval. A lens blur turns the switch into a
+    ramp over several sub-frames: the first fifth of the intervals gets its share of events back."""
+    from ev2hands.synth.render.scene import SceneConfig
+
+    models = load_hand_models(6, False)
+    subject = make_subjects("train", 1, seed=0)[0]
+    motion = make_action("dorsal_wave", 0.06, subject, seed=2, models=models)
+    cam = PinholeCamera.davis346()
+    sharp = simulate_sequence(motion, subject, None, cam, None, 7, models=models)
+    blurred = simulate_sequence(motion, subject, {"optical_blur_px": 0.7}, cam, None, 7, models=models)
+    first_sharp = _fifths(sharp.events, sharp.subframe_t)[0]
+    first_blurred = _fifths(blurred.events, blurred.subframe_t)[0]
+    assert first_sharp < 0.13 and first_blurred > first_sharp + 0.04
+    assert np.array_equal(blurred.gt["joints"], sharp.gt["joints"])
+    with pytest.raises(ValueError, match="optical_blur_px"):
+        SceneConfig.from_dict({"optical_blur_px": -1.0})

@@ -289,7 +289,13 @@ def iter_sequence(
     else:
         bounds = np.unique(np.append(np.arange(0, duration, sampling_cfg.chunk_us, dtype=np.int64), duration))
 
+    blur_px = float(scene_cfg.optical_blur_px)
+
     def to_log(rgb: np.ndarray) -> np.ndarray:
+        if blur_px > 0.0:
+            from scipy.ndimage import gaussian_filter
+
+            rgb = gaussian_filter(rgb, sigma=(blur_px, blur_px, 0.0), mode="nearest")
         return log_intensity(bayer_mosaic_rggb(rgb), eps=esim_cfg.log_eps)
 
     started = False

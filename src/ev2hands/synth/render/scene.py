@@ -59,6 +59,12 @@ class SceneConfig:
     distractor_probability: float = 0.6
     distractor_max_speed_mps: float = 0.3
     hand_free_distractor_speed_mps: float = 1.0
+    optical_blur_px: float = 0.0
+    """σ (px) of a Gaussian lens blur applied to every rendered sub-frame before the colour filter; 0 = off
+    (the default). The rasterizer samples pixel centres, so without it an edge switches a pixel within one
+    sub-frame interval and the simulator's linear interpolation leaves the start of that interval short of
+    events (docs/sim_to_real.md, "Event-rate spectrum"). Not in ``conf/generate.yaml``: set it with
+    ``+scene.optical_blur_px=0.7``."""
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> SceneConfig:
@@ -75,6 +81,8 @@ class SceneConfig:
         bad = [k for k in cfg.background_kinds if k not in PROCEDURAL_KINDS]
         if bad:
             raise ValueError(f"scene.background_kinds: unknown kinds {bad}; valid: {PROCEDURAL_KINDS}")
+        if not (np.isfinite(cfg.optical_blur_px) and 0.0 <= cfg.optical_blur_px <= 10.0):
+            raise ValueError(f"scene.optical_blur_px must be in [0, 10] px, got {cfg.optical_blur_px}")
         if cfg.vertex_noise_std_m < 0 or cfg.forearm_radius_m <= 0 or cfg.num_lights < 0:
             raise ValueError(
                 "scene: vertex_noise_std_m ≥ 0, forearm_radius_m > 0 and num_lights ≥ 0 required"
