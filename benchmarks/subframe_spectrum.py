@@ -3,12 +3,16 @@
     .venv/bin/python benchmarks/subframe_spectrum.py [--sequences 8] [--duration 0.5] [overrides ...]
     .venv/bin/python benchmarks/subframe_spectrum.py +sampling.grid_jitter=1
     .venv/bin/python benchmarks/subframe_spectrum.py sensor=ideal
+    .venv/bin/python benchmarks/subframe_spectrum.py --jump-test      # the simulator alone, no rendering
 
 Simulates the first ``--sequences`` train sequences of ``size=tiny`` (``--duration`` s each, extra
 ``python -m ev2hands.generate`` overrides after the options) and prints per sequence: the strongest peak of
 the 1 ms-binned event-rate spectrum in 20–500 Hz (and its power over the band's mean), the same for the
 sub-frame times, the drawn flicker, and the share of events in each fifth of their sub-frame interval
 (uniform = 0.2 each). A measurement, not a timing (the wall time of each sequence is printed too).
+``--jump-test``: 10,000 pixels whose log intensity jumps by 0.5–2 within one 2.5 ms interval (a
+point-sampled edge), from a reference at their own level vs spread over the threshold C = 0.4: the
+fifths of the interval their events fall in.
 """
 
 from __future__ import annotations
@@ -37,6 +41,27 @@ def interval_phase_shares(t_us: np.ndarray, subframe_t: np.ndarray, parts: int =
     return np.histogram(u, bins=parts, range=(0.0, 1.0))[0] / max(len(u), 1)
 
 
+def jump_test(seed: int = 0) -> None:
+    """Print the fifths of a within-interval jump's events for a static vs a spread reference."""
+    from ev2hands.synth.sensor.esim import EventSimulator
+
+    rng = np.random.default_rng(seed)
+    h = w = 100
+    c = 0.4
+    for name, spread in (
+        ("reference at the pixel's level", False),
+        ("reference spread over [L0 - C, L0)", True),
+    ):
+        sim = EventSimulator(h, w, seed=0, threshold_pos=c, threshold_neg=c)
+        sim.reset(np.zeros((h, w), np.float32), 0)
+        level = rng.uniform(0, c, (h, w)).astype(np.float32) if spread else np.zeros((h, w), np.float32)
+        sim.step_many(level[None], np.array([1000]))  # a rise below C: no event, the reference stays at 0
+        jump = rng.uniform(0.5, 2.0, (h, w)).astype(np.float32)
+        events = sim.step_many((level + jump)[None], np.array([3500]))
+        shares = interval_phase_shares(events["t"], np.array([1000, 3500]))
+        print(f"{name:<36} {events.size:>6} events, fifths {np.round(shares, 3)}")
+
+
 def main() -> None:
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
@@ -55,8 +80,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sequences", type=int, default=8)
     parser.add_argument("--duration", type=float, default=0.5)
+    parser.add_argument("--jump-test", action="store_true", help="the simulator alone (see the docstring)")
     parser.add_argument("overrides", nargs="*", help="python -m ev2hands.generate overrides")
     args = parser.parse_args()
+    if args.jump_test:
+        jump_test()
+        return
     base = ["size=tiny", f"size.splits.train.num_sequences={args.sequences}",
             f"size.splits.train.duration_s={args.duration}", "size.splits.val.num_sequences=0",
             "size.splits.test.num_sequences=0"]  # fmt: skip
