@@ -6,9 +6,10 @@ scalar changes by more than ``max_log_brightness_step`` in log units, with ``min
 limits. The motion is evaluated exactly at every candidate time (no flow estimation).
 
 ``grid_jitter`` (0–1, default 0) moves the points of the starting grid by up to ±``grid_jitter``/2 of a
-step, so the sub-frame times do not form a fixed ``1/max_step_us`` lattice: the simulator stamps a few %
-more events late than early in each sub-frame interval, which on a lattice puts a line at 200 Hz (and
-400 Hz) into the event-rate spectrum (docs/sim_to_real.md, "Event-rate spectrum").
+step, so the sub-frame times do not form a fixed ``1/max_step_us`` lattice: the events are uneven within
+each sub-frame interval (fewer early: point-sampled edges, see ``scene.optical_blur_px``), which on a
+lattice puts a line at 200 Hz (and 400 Hz) into the event-rate spectrum (docs/sim_to_real.md,
+"Event-rate spectrum").
 """
 
 from __future__ import annotations
