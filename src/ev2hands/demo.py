@@ -236,11 +236,14 @@ def track_test_sequence(out_dir: Path, data_root: Path, ckpt_path: Path, sequenc
 
 
 def real_events_dir() -> Path:
-    """``$EV2HANDS_REAL_EVENTS_DIR``, else ``../shared/real_events`` beside the repository checkout."""
+    """``$EV2HANDS_REAL_EVENTS_DIR``, else ``../shared/real_events`` beside the repository checkout (or, for
+    a non-editable install, beside the working directory, where ``make demo`` runs)."""
     env = os.environ.get("EV2HANDS_REAL_EVENTS_DIR")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2].parent / "shared" / "real_events"
+    beside_repo = Path(__file__).resolve().parents[2].parent / "shared" / "real_events"
+    beside_cwd = Path.cwd().resolve().parent / "shared" / "real_events"
+    return beside_repo if beside_repo.is_dir() or not beside_cwd.is_dir() else beside_cwd
 
 
 def track_real_recording(out_dir: Path, real_dir: Path | None = None, ckpt_path: Path | None = None) -> Any:
