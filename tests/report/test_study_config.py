@@ -26,12 +26,15 @@ def test_every_table3_preset_gets_the_study_schedule(composed) -> None:
     assert PRESETS == [f"ablation_{k}" for k in ("att", "ec", "ial", "lnes", "raw", "seg", "switches")]
     for preset, cfg in composed.items():
         assert cfg.name == preset and cfg.seed == 2
-        assert cfg.data.root.endswith("/data/synthetic/quick"), preset
+        assert cfg.data.root.endswith("/data/synthetic/demo"), preset
+        augment = cfg.augment
+        geometric = (augment.rotate_deg, augment.tilt_deg, augment.mirror_prob, augment.noise_fraction)
+        assert geometric == (0, 0, 0, 0), preset
         assert (cfg.data.window, cfg.data.count, cfg.data.count_stride) == ("count", 2048, 512), preset
         assert (cfg.data.batch_size, cfg.data.max_val_windows) == (16, 400), preset
         assert cfg.representation.num_points == 1024, preset
-        assert (cfg.trainer.max_steps, cfg.trainer.val_check_interval) == (1500, 300), preset
-        assert cfg.trainer.max_time == "00:00:15:30", preset
+        assert (cfg.trainer.max_steps, cfg.trainer.val_check_interval) == (1000, 250), preset
+        assert cfg.trainer.max_time == "00:00:16:00", preset
         w = cfg.loss.weights
         assert (w.joints, w.joints_rel, w.mano_orient, w.mano_pose, w.mano_shape, w.mano_transl) == (
             0.03, 0.5, 0.0, 0.0, 0.0, 0.0

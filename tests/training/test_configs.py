@@ -27,7 +27,7 @@ TABLE3 = {
 
 
 def test_presets_are_exactly_the_papers_rows() -> None:
-    assert PRESETS == sorted([*TABLE3, "ablation_switches", "finetune_real", "quickstart"])
+    assert PRESETS == sorted([*TABLE3, "ablation_switches", "finetune_real", "pretrain_cpu", "quickstart"])
 
 
 @pytest.mark.parametrize("preset", PRESETS)
@@ -47,7 +47,10 @@ def test_preset_composes_and_instantiates(preset, compose_train, train_dataset, 
         assert cfg.attention.name == attention
         weights = module.hparams["loss"]["weights"]
         assert (weights["seg"] > 0) is seg and (weights["intersection"] > 0) is ial
-    if preset in ("ablation_switches", "quickstart"):  # the switches beyond the paper that won (issue 16 §3)
+    if preset == "pretrain_cpu":  # trains for the world: augmentation on, the wide mix, no time limit
+        assert cfg.augment.rotate_deg == 180 and cfg.augment.mirror_prob == 0.5
+        assert cfg.trainer.max_time is None and cfg.trainer.max_steps == 20000
+    if preset in ("ablation_switches", "pretrain_cpu", "quickstart"):  # the switches that won (issue 16 §3)
         net = module.net
         assert (net.attention_kind, net.rotation) == ("feature_wise_concat", "rot6d")
         assert net.seg_key_grad is False and net.global_context is True
