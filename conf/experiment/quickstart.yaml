@@ -1,6 +1,6 @@
 # @package _global_
 # The CPU demo (make demo): the full model (EC + attention + L_seg + IAL) at small size on the quick set,
-# 2,200 steps or 12 minutes on 2 cores, whichever comes first. A CPU-scale schedule (docs/training.md, "The CPU demo"):
+# 1,400 steps or 12 minutes on 2 cores, whichever comes first. A CPU-scale schedule (docs/training.md, "The CPU demo"):
 # * windows of 2,048 consecutive events (the official Ev2Hands-S windowing): 2 ms windows of a slow
 #   moment hold almost no hand events (a third of them < 100);
 # * validation on 400 windows spread over the whole val split, with the mean-pose baseline logged beside;
@@ -48,7 +48,7 @@ loss:
     mano_shape: 0.0
     mano_transl: 0.0
 trainer:
-  max_steps: 2200
+  max_steps: 1400           # the cosine learning rate anneals within the 12 minutes (2.0 steps/s, 2-core AMD EPYC)
   max_time: "00:00:12:00"   # make demo in <= 20 min with its data generation: stop, then test the best checkpoint
-  val_check_interval: 300
+  val_check_interval: 350
   limit_val_batches: 1.0
