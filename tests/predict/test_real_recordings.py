@@ -22,8 +22,9 @@ HAND_FREE = (
     ("prophesee_gen4_evt3_driving", "evt3_sample.raw"),
 )
 INTERIM = (
-    "INTERIM shipped model (the make-demo checkpoint, two-hand clips only): a hand present at every valid "
-    "step of every shared recording (both at >= 99.5 %); on EDAT24 lift 0.89x the constant's, 1.8 % wild. "
+    "INTERIM shipped model (the make-demo checkpoint, two-hand clips only): a hand present in 99.9 % of the "
+    "hand-free recordings' valid steps; on EDAT24 one hand present at 100 %, both at 93.1 %, lift 0.90x the "
+    "constant's, 0.0 % wild. "
     "Strict: a model meeting issue 17's goals turns this into a failure; remove the mark then."
 )
 
