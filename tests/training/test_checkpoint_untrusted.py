@@ -219,7 +219,7 @@ def test_resumed_run_never_tests_another_runs_best_checkpoint(
             state["best_model_path"] = str(other)
             state["dirpath"] = str(tmp_path / "resumed" / "checkpoints")
             redirected += 1
-    assert redirected == 1
+    assert redirected == 2  # best (model_checkpoint) and last (last_checkpoint)
     edited = tmp_path / "edited.ckpt"
     torch.save(checkpoint, edited)
 

@@ -39,7 +39,8 @@ class SigkillAtStep(DieAtStep):
 COMMON = ["logger=csv", "++logger.csv.flush_logs_every_n_steps=1", "trainer.log_every_n_steps=1",
           "trainer.max_epochs=-1", "trainer.val_check_interval=null", "trainer.check_val_every_n_epoch=null",
           "trainer.limit_val_batches=0", "callbacks.model_checkpoint.monitor=null",
-          "++callbacks.model_checkpoint.every_n_train_steps=4", "test=false",
+          "++callbacks.model_checkpoint.every_n_train_steps=4",
+          "++callbacks.last_checkpoint.every_n_train_steps=4", "test=false",
           "model.scheduler.name=none"]  # fmt: skip
 
 
@@ -66,7 +67,7 @@ def test_resume_after_a_crash_keeps_the_metrics_history(compose_train, train_dat
         train(compose_train(*common, "trainer.max_steps=20", *die, output=run))
     assert _steps(run / "csv" / "metrics.csv") == list(range(7))
     last = run / "checkpoints" / "last.ckpt"
-    assert last.is_file()
+    assert last.is_file(), sorted(p.name for p in (run / "checkpoints").iterdir())
     train(compose_train(*common, "trainer.max_steps=10", f"ckpt_path={last}", output=run))
     _check_history(run)
 

@@ -86,13 +86,14 @@ def test_resume_gives_the_weights_of_an_uninterrupted_run(compose_train, train_d
     common = [f"data.root={train_dataset}", "trainer.limit_train_batches=3", "trainer.max_steps=-1",
               "test=false", "trainer.val_check_interval=null", "trainer.check_val_every_n_epoch=1",
               "trainer.limit_val_batches=1", "model.scheduler.name=none",
-              # augment=default's noise / position-time jitter make the resumed weights differ (~2e-3
-              # after 3 steps with identical items; also before the geometric augmentation; open)
-              "augment=none"]  # fmt: skip
+              "augment=default"]  # the default: raw-event noise and the geometric augmentation  # fmt: skip
     train(compose_train(*common, "trainer.max_epochs=2", output=tmp_path / "full"))
     train(compose_train(*common, "trainer.max_epochs=1", output=tmp_path / "half"))
     half = tmp_path / "half" / "checkpoints" / "last.ckpt"
     train(compose_train(*common, "trainer.max_epochs=2", f"ckpt_path={half}", output=tmp_path / "resumed"))
+    for run in ("full", "resumed"):  # last.ckpt is the final state, also when val/r_auc got worse (Lightning
+        # >= 2.6 writes save_last's copy only with a new best: conf/callbacks/default.yaml, last_checkpoint)
+        assert read_checkpoint(tmp_path / run / "checkpoints" / "last.ckpt")["global_step"] == 6, run
     full = _net_state(tmp_path / "full" / "checkpoints" / "last.ckpt")
     resumed = _net_state(tmp_path / "resumed" / "checkpoints" / "last.ckpt")
     assert full.keys() == resumed.keys()

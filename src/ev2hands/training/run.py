@@ -161,13 +161,22 @@ def _best_checkpoint(trainer: Any, output_dir: Path) -> str | None:
 
 
 def _ensure_last_checkpoint(trainer: Any, output_dir: Path) -> Path:
+    """``checkpoints/last.ckpt`` holds the final state of the fit: written again unless it already has the
+    trainer's last step (a run that stopped between validations, or on ``max_steps`` mid-epoch)."""
+    from .checkpoint import read_checkpoint
+
     directory = Path(
         getattr(getattr(trainer, "checkpoint_callback", None), "dirpath", None) or output_dir / "checkpoints"
     )
     path = directory / "last.ckpt"
-    if not path.is_file():
-        directory.mkdir(parents=True, exist_ok=True)
-        trainer.save_checkpoint(str(path))
+    if path.is_file():
+        try:
+            if int(read_checkpoint(path).get("global_step", -1)) == int(trainer.global_step):
+                return path
+        except (OSError, ValueError, RuntimeError):
+            pass  # unreadable: write it again
+    directory.mkdir(parents=True, exist_ok=True)
+    trainer.save_checkpoint(str(path))
     return path
 
 
