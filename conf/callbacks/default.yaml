@@ -1,7 +1,7 @@
 # Checkpoints in <run>/checkpoints: best.ckpt (by the validation metric), last.ckpt; a learning-rate
 # monitor; a progress bar. Model selection never looks at the test split.
 model_checkpoint:
-  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  _target_: ev2hands.training.run_io.RunCheckpoint   # ModelCheckpoint, silent after a non-finite stop
   dirpath: ${paths.output_dir}/checkpoints
   filename: best
   monitor: ${optimized_metric}
@@ -10,7 +10,7 @@ model_checkpoint:
   save_top_k: 1        # when a top-k checkpoint is saved at the same step (a stale last.ckpt otherwise)
   auto_insert_metric_name: false
 last_checkpoint:       # every validation / epoch end: the latest weights, optimiser and loop state (resume)
-  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  _target_: ev2hands.training.run_io.RunCheckpoint   # ModelCheckpoint, silent after a non-finite stop
   dirpath: ${paths.output_dir}/checkpoints
   filename: last
   monitor: null

@@ -11,6 +11,9 @@ checkpoint IO that writes checkpoints atomically inside the run folder.
   in ``/tmp`` for good, and the move across file systems was a copy (a kill mid-copy, half a
   ``last.ckpt``). This one writes ``.<name>.<pid>-<rand>.tmp.ckpt`` next to the target, renames it, and
   removes the temporaries of dead processes in that folder (``ev2hands._atomic``).
+* :class:`RunCheckpoint` (``callbacks``: ``model_checkpoint`` and ``last_checkpoint``): Lightning's
+  ``ModelCheckpoint`` that saves nothing once the run stopped on a non-finite loss, so the ``last.ckpt`` the
+  stop wrote (the last good weights, at the step before the bad one) is not overwritten at the epoch end.
 """
 
 from __future__ import annotations
@@ -25,12 +28,13 @@ from typing import Any
 
 from lightning.fabric.loggers.logger import rank_zero_experiment
 from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
+from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger
 from lightning.pytorch.loggers.csv_logs import ExperimentWriter
 
 from ev2hands._atomic import atomic_write, atomic_write_text, remove_stale_temporaries
 
-__all__ = ["REPLACED_NAME", "AtomicCheckpointIO", "HistoryCSVLogger"]
+__all__ = ["REPLACED_NAME", "AtomicCheckpointIO", "HistoryCSVLogger", "RunCheckpoint"]
 
 log = logging.getLogger("ev2hands")
 
@@ -155,3 +159,12 @@ class AtomicCheckpointIO(TorchCheckpointIO):
                 os.fsync(fh.fileno())
 
         atomic_write(path, write)
+
+
+class RunCheckpoint(ModelCheckpoint):
+    """``ModelCheckpoint`` that skips every save after the module stopped on a non-finite loss
+    (``Ev2HandsModule.nonfinite`` set: its ``last.ckpt`` holds the last good weights)."""
+
+    def _should_skip_saving_checkpoint(self, trainer: Any) -> bool:
+        stopped = getattr(getattr(trainer, "lightning_module", None), "nonfinite", None) is not None
+        return stopped or super()._should_skip_saving_checkpoint(trainer)
