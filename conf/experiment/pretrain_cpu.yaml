@@ -8,14 +8,17 @@
 #   python -m ev2hands.export_pretrained logs/pretrain_cpu/checkpoints/best.ckpt    # ship it
 # Unlike the quickstart: the wide size=quick mix (pose prior, single hands, hand-free clips, views and
 # distances: presence learns "no hand"), the default augmentation (roll ±180°, tilt ±10°, mirror, raw-event
-# noise) and 20,000 steps with no time limit (~3.5 h on 2 cores at 1.66 steps/s).
+# noise; the roll narrowed to ±45°, see augment below) and 20,000 steps with no time limit.
+# Like the quickstart since 2026-12-20: no intersection loss and no interhand terms (docs/training.md,
+# "What the CPU demo learns from the switches": with both off val R-AUC 0.754 against 0.617 at 700 / 900
+# steps, and the step is ~1.8x faster without the intersection loss).
 defaults:
   - override /augment: default
   - override /representation: ec
   - override /attention: feature_wise_concat
   - override /rotation: rot6d
   - override /seg: supervised
-  - override /ial: enabled
+  - override /ial: disabled
 name: pretrain_cpu
 tags: [pretrain, cpu]
 attention:
@@ -32,9 +35,14 @@ data:
   max_val_windows: 400
 representation:
   num_points: 1024
+augment:
+  rotate_deg: 45   # the quick set's views already roll ±20°; at ±180° a CPU run did not learn the rotations
 loss:
   seg_class_weights: [1.0, 1.0, 1.0, 1.0]
   weights:
+    interhand_shape: 0.0
+    interhand_joints: 0.0
+    interhand_transl: 0.0
     joints: 0.03
     joints_rel: 0.5
     mano_orient: 0.0
