@@ -1,6 +1,7 @@
 # @package _global_
-# The CPU demo (make demo): the full model (EC + attention + L_seg + IAL) at small size on the quick set,
-# 1,400 steps or 12 minutes on 2 cores, whichever comes first. A CPU-scale schedule (docs/training.md, "The CPU demo"):
+# The CPU demo (make demo): EC + attention + L_seg at small size on the demo set, without the intersection
+# loss and the interhand terms, 2,000 steps or 12 minutes on 2 cores, whichever comes first. A CPU-scale
+# schedule (docs/training.md, "The CPU demo"):
 # * windows of 2,048 consecutive events (the official Ev2Hands-S windowing): 2 ms windows of a slow
 #   moment hold almost no hand events (a third of them < 100);
 # * validation on 400 windows spread over the whole val split, with the mean-pose baseline logged beside;
@@ -15,13 +16,17 @@
 #   regression, the backbone's global feature in the regressor heads, equal segmentation class weights): after
 #   900 steps val R-AUC 0.617 / RR-AUC 0.567 / seg mIoU 0.49 against the paper's network's 0.575 / 0.496 / 0.22
 #   (one thread each, docs/training.md "What the CPU demo learns from the switches").
+# * no intersection loss (ial=disabled) and no interhand terms (λinterhand 100 in the paper): with both off
+#   val R-AUC 0.754 / RR-AUC 0.694 at step 700 against 0.617 / 0.567 at step 900 with both on, and a step is
+#   ~1.8x faster without the intersection loss; the price is Coll% (val 3.4 against 0.6), still below the
+#   paper's 6.7 (same section). ablation_ial and the study keep the paper's loss set.
 defaults:
   - override /augment: none
   - override /representation: ec
   - override /attention: feature_wise_concat
   - override /rotation: rot6d
   - override /seg: supervised
-  - override /ial: enabled
+  - override /ial: disabled
 name: quickstart
 tags: [quickstart]
 attention:
@@ -47,8 +52,11 @@ loss:
     mano_pose: 0.0
     mano_shape: 0.0
     mano_transl: 0.0
+    interhand_shape: 0.0
+    interhand_joints: 0.0
+    interhand_transl: 0.0
 trainer:
-  max_steps: 1400           # the cosine learning rate anneals within the 12 minutes (2.0 steps/s, 2-core AMD EPYC)
+  max_steps: 2000           # the cosine learning rate anneals within the 12 minutes (no IAL: ~1.8 steps/s on one thread)
   max_time: "00:00:12:00"   # make demo in <= 20 min with its data generation: stop, then test the best checkpoint
-  val_check_interval: 350
+  val_check_interval: 500
   limit_val_batches: 1.0
