@@ -1,6 +1,6 @@
 # @package _global_
 # The CPU demo (make demo): EC + attention + L_seg at small size on the demo set, without the intersection
-# loss and the interhand terms, 2,000 steps or 12 minutes on 2 cores, whichever comes first. A CPU-scale
+# loss and the interhand terms, 1,400 steps or 12 minutes on 2 cores, whichever comes first. A CPU-scale
 # schedule (docs/training.md, "The CPU demo"):
 # * windows of 2,048 consecutive events (the official Ev2Hands-S windowing): 2 ms windows of a slow
 #   moment hold almost no hand events (a third of them < 100);
@@ -56,7 +56,7 @@ loss:
     interhand_joints: 0.0
     interhand_transl: 0.0
 trainer:
-  max_steps: 2000           # the cosine learning rate anneals within the 12 minutes (no IAL: ~1.8 steps/s on one thread)
+  max_steps: 1400           # the cosine learning rate anneals within the 12 minutes (1.75-2.1 steps/s, 2-core AMD EPYC)
   max_time: "00:00:12:00"   # make demo in <= 20 min with its data generation: stop, then test the best checkpoint
-  val_check_interval: 500
+  val_check_interval: 350
   limit_val_batches: 1.0

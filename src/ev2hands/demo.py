@@ -344,7 +344,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     data_root = ensure_dataset(args.data, jobs=args.jobs)
     run_dir = args.out / "quickstart"
     metrics = train_quickstart(run_dir, data_root, args.overrides)
-    print("\nquickstart (small Ev2Hands network, EC + attention + L_seg + IAL) on the size=demo test split:")
+    print("\nquickstart (small Ev2Hands net, EC + attention + L_seg, no IAL) on the size=demo test split:")
     print(format_comparison(metrics))
     verdict = (
         "learned: beats the mean-pose baseline" if learned(metrics) else "did NOT beat the mean-pose baseline"
