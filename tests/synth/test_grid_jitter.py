@@ -68,7 +68,9 @@ def test_sequence_with_jitter_leaves_the_lattice_and_keeps_the_scene() -> None:
     assert np.isin(lattice[1:-1], jitter.subframe_t).mean() < 0.5
     # the same scene and motion: the event counts agree within a few %, the GT is identical
     assert abs(jitter.events.size - plain.events.size) < 0.05 * plain.events.size
-    assert np.array_equal(jitter.gt["joints"], plain.gt["joints"])
+    # the same GT up to float32 rounding: the hand layer's batch holds other sub-frame times, and with
+    # 2 torch threads its reductions run in another order (6e-8 m measured)
+    np.testing.assert_allclose(jitter.gt["joints"], plain.gt["joints"], rtol=0, atol=1e-6)
 
 
 def _fifths(events: np.ndarray, subframe_t: np.ndarray) -> np.ndarray:

@@ -48,8 +48,12 @@ def test_preset_composes_and_instantiates(preset, compose_train, train_dataset, 
         weights = module.hparams["loss"]["weights"]
         assert (weights["seg"] > 0) is seg and (weights["intersection"] > 0) is ial
     if preset == "pretrain_cpu":  # trains for the world: augmentation on, the wide mix, no time limit
-        assert cfg.augment.rotate_deg == 180 and cfg.augment.mirror_prob == 0.5
+        assert cfg.augment.rotate_deg == 45 and cfg.augment.mirror_prob == 0.5
         assert cfg.trainer.max_time is None and cfg.trainer.max_steps == 20000
+    if preset in ("pretrain_cpu", "quickstart"):  # no intersection loss, no interhand terms
+        weights = module.hparams["loss"]["weights"]
+        assert weights["intersection"] == 0 and weights["seg"] > 0
+        assert weights["interhand_shape"] == weights["interhand_joints"] == weights["interhand_transl"] == 0
     if preset in ("ablation_switches", "pretrain_cpu", "quickstart"):  # the switches that won (issue 16 §3)
         net = module.net
         assert (net.attention_kind, net.rotation) == ("feature_wise_concat", "rot6d")
