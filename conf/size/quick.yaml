@@ -6,7 +6,7 @@
 # Measured side by side with the previous quick size (256 x 30 ms, variety off; docs/benchmarks.md, "Distinct
 # poses per CPU minute"): a clip costs 0.54x an old one and holds 1.67 distinct hand poses (20 mm) against
 # 0.7: projected 10.8x the distinct poses (178 -> ~1,930 at 20 mm; 4.5x at 10 mm) for ~1.96x the time.
-# The quickstart trains on this mix: no training run compared it with a narrower one yet (issue 16, §5).
+# The quickstart trains on the narrower size=demo (conf/size/demo.yaml: why); pretrain_cpu trains on this mix.
 # Narrower mixes: size.variety.view_probability=0 size.variety.hand_free_probability=0 ... or
 # variety.enabled=false (which also turns the pose prior off: the 8 actions only).
 name: quick
