@@ -1,14 +1,17 @@
 # @package _global_
 # The shipped model's CPU recipe (issue 17, docs/pretrained.md): the quickstart's network and switches
 # (ablation_switches) trained for the world, for hours on 2 cores, resumable in pieces:
-#   python -m ev2hands.generate size=quick output_dir=data/synthetic/quick          # variety, hand-free clips
+#   python -m ev2hands.generate -m size=pretrain 'shard=range(0,18)' hydra/launcher=joblib \
+#       hydra.launcher.n_jobs=2 output_dir=data/synthetic/pretrain                   # ~11 min on 2 cores
+#   python -m ev2hands.generate size=pretrain stage=manifest output_dir=data/synthetic/pretrain
 #   python -m ev2hands +experiment=pretrain_cpu hydra.run.dir=logs/pretrain_cpu     # first piece
 #   python -m ev2hands +experiment=pretrain_cpu hydra.run.dir=logs/pretrain_cpu \
 #       ckpt_path=logs/pretrain_cpu/checkpoints/last.ckpt                           # every next piece
 #   python -m ev2hands.export_pretrained logs/pretrain_cpu/checkpoints/best.ckpt    # ship it
-# Unlike the quickstart: the wide size=quick mix (pose prior, single hands, hand-free clips, views and
-# distances: presence learns "no hand"), the default augmentation (roll ±180°, tilt ±10°, mirror, raw-event
-# noise; the roll narrowed to ±45°, see augment below) and 20,000 steps with no time limit.
+# Unlike the quickstart: the wide size=quick mix with 4x its training clips (size=pretrain: pose prior, single
+# hands, hand-free clips, views and distances: presence learns "no hand"), the mirror and the raw-event noise
+# of the default augmentation but no camera roll or tilt (see augment below) and 12,500 steps with no time
+# limit. How the shipped model was actually trained, piece by piece: docs/pretrained.md.
 # Like the quickstart since 2026-12-20: no intersection loss and no interhand terms (docs/training.md,
 # "What the CPU demo learns from the switches": with both off val R-AUC 0.754 against 0.617 at 700 / 900
 # steps, and the step is ~1.8x faster without the intersection loss).
@@ -27,7 +30,7 @@ model:
   net:
     global_context: true
 data:
-  root: ${paths.data_dir}/synthetic/quick
+  root: ${paths.data_dir}/synthetic/pretrain
   batch_size: 16
   window: count
   count: 2048
@@ -36,7 +39,10 @@ data:
 representation:
   num_points: 1024
 augment:
-  rotate_deg: 45   # the quick set's views already roll ±20°; at ±180° a CPU run did not learn the rotations
+  # The size's views already roll ±20°. On top of them a ±45° roll and ±10° tilt kept the training error at
+  # ~68 mm (the mean pose's) for 4,000 steps; without them it fell to 53 mm in the next 1,750 (docs/pretrained.md).
+  rotate_deg: 0
+  tilt_deg: 0
 loss:
   seg_class_weights: [1.0, 1.0, 1.0, 1.0]
   weights:
@@ -50,7 +56,7 @@ loss:
     mano_shape: 0.0
     mano_transl: 0.0
 trainer:
-  max_steps: 20000
+  max_steps: 12500
   max_time: null
   val_check_interval: 1000
   limit_val_batches: 1.0

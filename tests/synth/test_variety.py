@@ -175,3 +175,26 @@ def test_quick_size_has_the_variety_with_its_own_overrides() -> None:
     assert paper_variety["hand_free_probability"] > 0 and paper_variety["prior_probability"] > 0
     train = [q for s in plan_dataset(quick) if s.split == "train" for q in s.sequences]
     assert train and all(q.min_events == 2048 for q in train)
+
+
+def test_pretrain_size_is_quick_with_four_times_the_training_clips() -> None:
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from ev2hands.paths import CONF_DIR
+    from ev2hands.synth.dataset.dataset import plan_dataset, variety_config
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        quick = OmegaConf.to_container(compose("generate", overrides=["size=quick"]))
+        pretrain = OmegaConf.to_container(compose("generate", overrides=["size=pretrain"]))
+    assert pretrain["size"]["name"] == "pretrain"
+    assert variety_config(pretrain) == variety_config(quick)  # the same mix
+    for split in ("val", "test"):
+        assert pretrain["size"]["splits"][split] == quick["size"]["splits"][split]
+    shards = {name: plan_dataset(cfg) for name, cfg in (("quick", quick), ("pretrain", pretrain))}
+    clips = {
+        name: sum(len(s.sequences) for s in plan if s.split == "train") for name, plan in shards.items()
+    }
+    assert clips["pretrain"] == 4 * clips["quick"] == 4608
+    subjects = {q.subject_id for s in shards["pretrain"] if s.split == "train" for q in s.sequences}
+    assert len(subjects) == 768

@@ -47,9 +47,10 @@ def test_preset_composes_and_instantiates(preset, compose_train, train_dataset, 
         assert cfg.attention.name == attention
         weights = module.hparams["loss"]["weights"]
         assert (weights["seg"] > 0) is seg and (weights["intersection"] > 0) is ial
-    if preset == "pretrain_cpu":  # trains for the world: augmentation on, the wide mix, no time limit
-        assert cfg.augment.rotate_deg == 45 and cfg.augment.mirror_prob == 0.5
-        assert cfg.trainer.max_time is None and cfg.trainer.max_steps == 20000
+    if preset == "pretrain_cpu":  # the 4x wide mix, mirror and raw-event noise but no roll, no time limit
+        assert cfg.augment.rotate_deg == 0 and cfg.augment.tilt_deg == 0 and cfg.augment.mirror_prob == 0.5
+        assert cfg.augment.noise_fraction > 0
+        assert cfg.trainer.max_time is None and cfg.trainer.max_steps == 12500
     if preset in ("pretrain_cpu", "quickstart"):  # no intersection loss, no interhand terms
         weights = module.hparams["loss"]["weights"]
         assert weights["intersection"] == 0 and weights["seg"] > 0
