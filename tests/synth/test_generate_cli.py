@@ -362,7 +362,7 @@ def test_cli_help_is_fast() -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "ev2hands.generate", "--help"], capture_output=True, text=True, timeout=120
     )
-    assert proc.returncode == 0 and "size: demo, paper, quick, tiny" in proc.stdout
+    assert proc.returncode == 0 and "size: demo, paper, pretrain, quick, tiny" in proc.stdout
     assert "torch" not in proc.stderr
 
 
