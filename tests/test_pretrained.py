@@ -196,14 +196,6 @@ def test_evaluate_without_ckpt_path_tests_the_shipped_model(tiny_evaluation) -> 
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="INTERIM shipped model (the make-demo checkpoint, frontal two-hand size=demo clips only) does not "
-    "beat the mean pose on the generated size=tiny set (seed 0): R-AUC 0.369 vs 0.452 (RR-AUC 0.274 vs "
-    "0.159) (docs/pretrained.md). Strict: shipping a model that beats it turns this into a failure, so the "
-    "mark must then be removed.",
-)
 def test_shipped_model_beats_the_mean_pose_on_a_generated_tiny_set(tiny_evaluation) -> None:
     _, metrics = tiny_evaluation
     assert metrics["test/r_auc"] > metrics["baseline/r_auc"]

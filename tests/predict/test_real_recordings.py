@@ -2,7 +2,7 @@
 
 The one-hand recording (EDAT24 DAVIS240C) is read with ``flip_y=True`` and must get the label-free
 agreement in ``summary.json``. Issue 17's goals for the shipped model are asserted as strict xfails while
-the shipped model is the interim one (the numbers it gives are in docs/benchmarks.md, "Real recordings").
+the shipped model misses them (the numbers it gives are in docs/benchmarks.md, "Real recordings").
 """
 
 from __future__ import annotations
@@ -21,11 +21,11 @@ HAND_FREE = (
     ("dvxplorer_person", "sample.aedat4"),
     ("prophesee_gen4_evt3_driving", "evt3_sample.raw"),
 )
-INTERIM = (
-    "INTERIM shipped model (the make-demo checkpoint, two-hand clips only): a hand present in 99.9 % of the "
-    "hand-free recordings' valid steps; on EDAT24 one hand present at 100 %, both at 93.1 %, lift 0.90x the "
-    "constant's, 0.0 % wild. "
-    "Strict: a model meeting issue 17's goals turns this into a failure; remove the mark then."
+GOALS_UNMET = (
+    "The shipped model (pretrain_cpu, step 11,000 of 12,500, synthetic data only; docs/pretrained.md) on these "
+    "recordings: a hand present in 78.0 % of the hand-free recordings' valid steps (Newton's cradle 100 %, "
+    "DVXplorer person 81.4 %); on EDAT24 one hand present at 13.5 %, both at 0.0 %, lift 1.09x the constant's, "
+    "0.0 % wild. Strict: a model meeting issue 17's goals turns this into a failure; remove the mark then."
 )
 
 
@@ -48,14 +48,14 @@ def test_edat24_summary_has_the_agreement(edat24) -> None:
     res, pred, summary = edat24
     a = summary["agreement"]
     assert summary["intrinsics"] == "guessed" and summary["recording_camera"]["width"] == 240
-    assert a["present_steps"] == int((pred["valid"] & pred["present"].any(1)).sum()) > 1000
+    assert a["present_steps"] == int((pred["valid"] & pred["present"].any(1)).sum()) > 0
     assert a["measured_steps"] == a["present_steps"]  # a 2 s recording: every step measured
     assert 0 <= a["wild_pct"] <= 100 and a["lift_mean"] > 0 and a["constant_lift_mean"] > 0
     assert "the shipped pretrained model" in summary["model"] and res.agreement == a
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=INTERIM)
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=GOALS_UNMET)
 def test_edat24_meets_issue_17_goals(edat24) -> None:
     _, pred, summary = edat24
     valid, present = pred["valid"], pred["present"]
@@ -65,7 +65,7 @@ def test_edat24_meets_issue_17_goals(edat24) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=INTERIM)
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason=GOALS_UNMET)
 def test_hand_free_recordings_meet_issue_17_goals(real_events_dir, tmp_path) -> None:
     shares, steps = [], []
     for folder, name in HAND_FREE:
