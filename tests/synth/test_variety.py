@@ -192,9 +192,7 @@ def test_pretrain_size_is_quick_with_four_times_the_training_clips() -> None:
     for split in ("val", "test"):
         assert pretrain["size"]["splits"][split] == quick["size"]["splits"][split]
     shards = {name: plan_dataset(cfg) for name, cfg in (("quick", quick), ("pretrain", pretrain))}
-    clips = {
-        name: sum(len(s.sequences) for s in plan if s.split == "train") for name, plan in shards.items()
-    }
+    clips = {name: sum(len(s.sequences) for s in plan if s.split == "train") for name, plan in shards.items()}
     assert clips["pretrain"] == 4 * clips["quick"] == 4608
     subjects = {q.subject_id for s in shards["pretrain"] if s.split == "train" for q in s.sequences}
     assert len(subjects) == 768
