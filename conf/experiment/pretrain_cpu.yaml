@@ -2,11 +2,12 @@
 # The shipped model's CPU recipe (issue 17, docs/pretrained.md): the quickstart's network and switches
 # (ablation_switches) trained for the world, for hours on 2 cores, resumable in pieces:
 #   python -m ev2hands.generate -m size=pretrain 'shard=range(0,18)' hydra/launcher=joblib \
-#       hydra.launcher.n_jobs=2 output_dir=data/synthetic/pretrain                   # ~11 min on 2 cores
+#       hydra.launcher.n_jobs=2 output_dir=data/synthetic/pretrain                   # ~13 min on 2 cores
 #   python -m ev2hands.generate size=pretrain stage=manifest output_dir=data/synthetic/pretrain
 #   python -m ev2hands +experiment=pretrain_cpu hydra.run.dir=logs/pretrain_cpu     # first piece
 #   python -m ev2hands +experiment=pretrain_cpu hydra.run.dir=logs/pretrain_cpu \
 #       ckpt_path=logs/pretrain_cpu/checkpoints/last.ckpt                           # every next piece
+#   python -m ev2hands.calibrate_presence ...                                       # docs/pretrained.md
 #   python -m ev2hands.export_pretrained logs/pretrain_cpu/checkpoints/best.ckpt    # ship it
 # Unlike the quickstart: the wide size=quick mix with 4x its training clips (size=pretrain: pose prior, single
 # hands, hand-free clips, views and distances: presence learns "no hand"), the mirror and the raw-event noise
