@@ -1,7 +1,8 @@
 """Tracker speed (windows/s, real-time factor, latency, share of each stage) and presence false positives.
 
 Run: ``.venv/bin/python benchmarks/bench_tracker.py [--seconds 0.2] [--sizes null small paper] [--batch 64]
-[--device cpu]`` and ``... --real [--ckpt CKPT]`` for the shared real recordings
+[--device cpu]`` and ``... --real [--ckpt CKPT]`` for the shared real recordings (either mode with ``--tta
+mirror``: the mirror test-time augmentation)
 (``$EV2HANDS_REAL_EVENTS_DIR``, default ``../shared/real_events``; skipped with a message when absent):
 four without hands and the EDAT24 DAVIS240C one-hand recording (read with ``flip_y=True``). Per
 recording: the share of valid steps with at least one hand present and with both present, the label-free
@@ -89,7 +90,7 @@ def null_net():
     return NullNet()
 
 
-def make_tracker(size: str, batch: int, device: str, seed: int = 0):
+def make_tracker(size: str, batch: int, device: str, seed: int = 0, tta: str = "none"):
     import torch
 
     from ev2hands.model import build_network
@@ -98,13 +99,13 @@ def make_tracker(size: str, batch: int, device: str, seed: int = 0):
     torch.manual_seed(seed)
     net = null_net() if size == "null" else build_network({"name": "ev2hands", "size": size})
     rep = {"name": "ec", "num_points": 2048, "counts": "raw"}
-    return Tracker(net, rep, batch_size=batch, device=device)
+    return Tracker(net, rep, batch_size=batch, device=device, tta="none" if size == "null" else tta)
 
 
-def throughput(size: str, path: Path, batch: int, device: str, out: Path) -> dict:
+def throughput(size: str, path: Path, batch: int, device: str, out: Path, tta: str = "none") -> dict:
     from ev2hands.predict import track_recording
 
-    tr = make_tracker(size, batch, device)
+    tr = make_tracker(size, batch, device, tta=tta)
     res = track_recording(
         path, output_dir=out, tracker=tr, table="csv", meshes="glb", mesh_every=10, video=None, progress=False
     )
@@ -140,7 +141,7 @@ def _pct(mask: np.ndarray, valid: np.ndarray) -> float:
     return 100.0 * float(mask[valid].mean()) if valid.any() else float("nan")
 
 
-def real_recordings(ckpt: str | None, device: str, batch: int, out: Path) -> list[dict]:
+def real_recordings(ckpt: str | None, device: str, batch: int, out: Path, tta: str = "none") -> list[dict]:
     """Track each shared real recording; presence shares, agreement and speed per recording."""
     from ev2hands.predict import Tracker, track_recording
 
@@ -151,9 +152,9 @@ def real_recordings(ckpt: str | None, device: str, batch: int, out: Path) -> lis
             print(f"{rec}: absent, skipped", flush=True)
             continue
         if ckpt:
-            tr = Tracker.from_checkpoint(ckpt, map_location=device, batch_size=batch)
+            tr = Tracker.from_checkpoint(ckpt, map_location=device, batch_size=batch, tta=tta)
         else:
-            tr = make_tracker("small", batch, device, seed=0)
+            tr = make_tracker("small", batch, device, seed=0, tta=tta)
         res = track_recording(
             rec, output_dir=out / folder, tracker=tr, video=None, progress=False, read_options=read_options
         )
@@ -217,6 +218,9 @@ def main() -> int:
         "--real", action="store_true", help="presence and agreement on the shared real recordings"
     )
     parser.add_argument(
+        "--tta", default="none", choices=["none", "mirror"], help="mirror test-time augmentation (not null)"
+    )
+    parser.add_argument(
         "--ckpt",
         default=None,
         help="checkpoint for --real (default: the shipped model, else an untrained net)",
@@ -229,7 +233,7 @@ def main() -> int:
     print(f"CPU: {cpu_model()}, {os.cpu_count()} cores, torch threads {torch.get_num_threads()}")
     if args.device.startswith("cuda"):
         print(f"GPU: {torch.cuda.get_device_name(0)}")
-    print(f"load average at start: {load_average()}")
+    print(f"load average at start: {load_average()}, tta: {args.tta}")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         if args.real:
@@ -251,7 +255,8 @@ def main() -> int:
             else:
                 label = "UNTRAINED small Ev2HandsNet (seed 0): presence logits of random weights"
             print(f"network: {label}")
-            rows = real_recordings(ckpt, args.device, args.batch, tmp)
+            print(f"tta: {args.tta}")
+            rows = real_recordings(ckpt, args.device, args.batch, tmp, args.tta)
             print(real_table(rows))
             print(f"load average at end: {load_average()}")
             return 0
@@ -265,8 +270,8 @@ def main() -> int:
         throughput("null", base_path, 4, args.device, tmp / "warmup")  # numba kernels, hand model, torch init
         for size in args.sizes:
             t0 = time.perf_counter()
-            r = throughput(size, path, args.batch, args.device, tmp / f"out_{size}")
-            b = throughput(size, base_path, 1, args.device, tmp / f"base_{size}")
+            r = throughput(size, path, args.batch, args.device, tmp / f"out_{size}", args.tta)
+            b = throughput(size, base_path, 1, args.device, tmp / f"base_{size}", args.tta)
             r["baseline_windows_per_s"] = b["windows_per_s"]
             r["baseline_latency_ms"] = b["latency_ms"]
             results.append(r)

@@ -17,6 +17,7 @@ name: eval
 seed: 0
 ckpt_path: null       # null: the shipped pretrained model (ev2hands.pretrained_checkpoint(), docs/pretrained.md)
 output_dir: null      # where the files go; null: <the checkpoint's run dir>/eval (shipped model: ./eval_pretrained)
+tta: none             # none | mirror: also run each window's mirror and average (ev2hands.model.tta)
 data_windows: checkpoint  # checkpoint | config: whose windowing the test split is cut with
 
 hydra:

@@ -15,6 +15,7 @@ device: cpu
 threads: null             # torch CPU threads (null: torch's default); 1 is much faster on a busy machine
 seed: 0
 progress: true
+tta: none                 # none | mirror: also run each window's horizontal mirror and average (~2x network time)
 
 window:
   window_us: 2000          # window length, µs

@@ -28,6 +28,8 @@ tags: [dev]
 seed: 0
 train: true
 test: true
+tta: none             # test stage only: none | mirror (each window and its mirror, averaged: ~2x the
+                      # test time; ev2hands.model.tta, docs/training.md "Mirror test-time augmentation")
 ckpt_path: null       # resume a run exactly (weights, optimiser, step) from a Lightning checkpoint
 init_from: null       # fine-tuning: load weights only from this checkpoint, fresh optimiser and step 0
 strict_init: true     # init_from: every tensor must match (false: load what matches, list the rest)

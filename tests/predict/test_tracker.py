@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from ev2hands.events.readers import write_events
 from ev2hands.events.windows import window_bounds
@@ -147,3 +148,24 @@ def test_network_of_another_representation_is_refused() -> None:
         Tracker(FakeNet(in_channels=5), {"name": "lnes"})
     with pytest.raises(ValueError, match="representation name"):
         Tracker(FakeNet(), {"name": "voxels"})
+
+
+def test_mirror_tta_runs_in_the_tracker_and_changes_the_rows() -> None:
+    from ev2hands.model import build_network
+    from ev2hands.model.tta import MirrorTTA
+
+    s = make_stream(duration_us=8_000, rate_per_ms=3000)
+    net = build_network({"name": "ev2hands", "size": "small", "rotation": "rot6d"}).eval()
+    for p in net.parameters():  # an untrained net predicts ~ its prior: make the outputs depend on the input
+        p.data.add_(0.05 * torch.randn_like(p))
+    rep = {"name": "ec", "num_points": 128, "counts": "raw"}
+    plain = Tracker(net, rep, batch_size=4, smoothing={"method": "none"})
+    tta = Tracker(net, rep, batch_size=4, smoothing={"method": "none"}, tta="mirror")
+    assert isinstance(tta.net, MirrorTTA) and tta.tta == "mirror" and not isinstance(plain.net, MirrorTTA)
+    a = np.concatenate([b.joints for b in plain.run_batches(s)])
+    b = np.concatenate([b.joints for b in tta.run_batches(s)])
+    ok = np.isfinite(a).all(axis=(1, 2, 3))
+    assert ok.sum() > 3 and np.isfinite(b[ok]).all()
+    assert np.abs(a[ok] - b[ok]).max() > 1e-4  # the mirrored pass is averaged in
+    with pytest.raises(ValueError, match="tta must be one of"):
+        Tracker(net, rep, tta="flip")

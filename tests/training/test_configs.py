@@ -51,6 +51,11 @@ def test_preset_composes_and_instantiates(preset, compose_train, train_dataset, 
         assert cfg.augment.rotate_deg == 0 and cfg.augment.tilt_deg == 0 and cfg.augment.mirror_prob == 0.5
         assert cfg.augment.noise_fraction > 0
         assert cfg.trainer.max_time is None and cfg.trainer.max_steps == 12500
+    if preset == "quickstart":  # 2,000 steps within make demo's budget, tested with the mirror TTA
+        assert cfg.trainer.max_steps == 2000 and cfg.trainer.max_time == "00:00:14:00"
+        assert cfg.tta == "mirror" and cfg.augment.mirror_prob == 0
+    else:
+        assert cfg.tta == "none"
     if preset in ("pretrain_cpu", "quickstart"):  # no intersection loss, no interhand terms
         weights = module.hparams["loss"]["weights"]
         assert weights["intersection"] == 0 and weights["seg"] > 0

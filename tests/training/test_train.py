@@ -197,6 +197,16 @@ def test_evaluate_retests_a_checkpoint_into_the_same_files(compose_train, train_
     predictions = np.load(out / "test_predictions.npz")
     assert predictions["pred_joints"].shape[1:] == (2, 21, 3)
     assert "baseline/r_auc" in saved  # synthetic data: the mean-pose baseline is evaluated too
+    assert saved["test/tta_mirror"] == 0.0
+    # mirror test-time augmentation: the same windows, other predictions, recorded in metrics.json
+    cfg = compose_train(f"data.root={train_dataset}", f"ckpt_path={ckpt}", f"output_dir={out}_tta",
+                        "representation=raw", "trainer.enable_progress_bar=false", "tta=mirror",
+                        config="eval", fast=False)  # fmt: skip
+    mirrored = evaluate(cfg)
+    assert mirrored["test/tta_mirror"] == 1.0 and mirrored["test/num_windows"] == metrics["test/num_windows"]
+    tta_predictions = np.load(f"{out}_tta/test_predictions.npz")
+    np.testing.assert_array_equal(tta_predictions["gt_joints"], predictions["gt_joints"])
+    assert np.abs(tta_predictions["pred_joints"] - predictions["pred_joints"]).max() > 1e-5
 
 
 def test_evaluate_uses_the_checkpoints_test_windows_unless_told(

@@ -154,6 +154,31 @@ class HandRegressionNet(nn.Module):
             buf.copy_(value.to(buf.device))
 
     # ------------------------------------------------------------------------------------------------------
+    def decode_parameters(
+        self, matrix: Tensor, hand_pose: Tensor, betas: Tensor, transl: Tensor
+    ) -> dict[str, Tensor]:
+        """Both hands' outputs from given parameters (no prior added): global rotation matrices
+        ``(B,2,3,3)``, ``hand_pose (B,2,P)``, ``betas (B,2,10)``, ``transl (B,2,3)`` metres → the
+        :meth:`decode` keys but ``presence_logit`` (``rot6d`` only for ``rotation="rot6d"``)."""
+        with torch.autocast(device_type=matrix.device.type, enabled=False):
+            matrix, hand_pose, betas, transl = (x.float() for x in (matrix, hand_pose, betas, transl))
+            verts, joints = [], []
+            for i, hand in enumerate(self.hand_models):
+                v, j = _rotated_about_root(hand, matrix[:, i], hand_pose[:, i], betas[:, i], transl[:, i])
+                verts.append(v)
+                joints.append(j)
+            out = {
+                "global_orient": matrix_to_axis_angle(matrix),
+                "hand_pose": hand_pose,
+                "betas": betas,
+                "transl": transl,
+                "joints": torch.stack(joints, 1),
+                "vertices": torch.stack(verts, 1),
+            }
+            if self.rotation == "rot6d":
+                out["rot6d"] = matrix_to_rot6d(matrix)
+            return out
+
     def decode(self, raw: Tensor) -> dict[str, Tensor]:
         """``raw (B,2,raw_dim)`` → parameters (prior applied), ``joints``, ``vertices`` (see class doc)."""
         with torch.autocast(device_type=raw.device.type, enabled=False):

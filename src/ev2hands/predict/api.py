@@ -361,6 +361,7 @@ def track_recording(
         "max_span_us": tracker.max_span_us,
         "max_event_age_us": tracker.max_event_age_us,
         "presence": [tracker.presence_off, tracker.presence_on],
+        "tta": getattr(tracker, "tta", "none"),
         "smoothing": asdict(tracker.smoothing),
         "hands": ["left", "right"],
         "num_dropped_events": tracker.mapping.num_dropped if tracker.mapping else 0,

@@ -81,6 +81,7 @@ def run(cfg: DictConfig) -> Any:
             "presence_off": c["presence"]["off_threshold"],
             "smoothing": c["smoothing"],
             "seed": c["seed"],
+            "tta": c.get("tta") or "none",
             "map_location": c["device"],
         },
     )

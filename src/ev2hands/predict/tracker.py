@@ -187,6 +187,8 @@ class Tracker:
             (module docstring); None keeps one row per step whatever the time span.
         device: torch device; seed: resampling seed (window ``k`` is resampled with the seed of batch
             ``k // batch_size``, so results do not depend on how the source is chunked).
+        tta: ``"none"`` or ``"mirror"``: run every window and its horizontal mirror and average them in
+            parameter space (:class:`ev2hands.model.tta.MirrorTTA`; about 2x the network's time).
     """
 
     def __init__(
@@ -211,8 +213,11 @@ class Tracker:
         gap_min_steps: int | None = 1000,
         device: str = "cpu",
         seed: int = 0,
+        tta: str = "none",
     ) -> None:
         import torch
+
+        from ev2hands.model.tta import with_tta
 
         rep = dict(representation)
         name = rep.get("name")
@@ -236,8 +241,9 @@ class Tracker:
         self.counts = str(rep.get("counts", "raw"))
         self.lnes_window_us = int(rep.get("window_us", 100_000))
         self.device = torch.device(device)
-        self.net = net.to(self.device).eval()
         self.training_camera = training_camera_spec(camera)
+        self.tta = str(tta)
+        self.net = with_tta(net, self.tta, self.training_camera).to(self.device).eval()
         self.recording_camera = recording_camera
         self.window_us, self.stride_us = int(window_us), int(stride_us)
         self.min_events = None if min_events is None else int(min_events)

@@ -149,6 +149,33 @@ class Ev2HandsModule(L.LightningModule):
         #: ``val/baseline_r_auc``, ``val/baseline_rr_auc`` and ``val/baseline_mpjpe_mm`` on the same windows.
         self.baseline_joints: np.ndarray | None = None
         self.nonfinite: dict[str, Any] | None = None
+        self.test_tta = "none"
+
+    @property
+    def test_tta(self) -> str:
+        """Test-time augmentation of the test stage: ``"none"`` or ``"mirror"``
+        (:mod:`ev2hands.model.tta`; validation always runs the plain network)."""
+        return self._test_tta
+
+    @test_tta.setter
+    def test_tta(self, mode: str) -> None:
+        from ev2hands.model.tta import TTA_MODES
+
+        if mode not in TTA_MODES:
+            raise ValueError(f"tta must be one of {list(TTA_MODES)}, got {mode!r}")
+        self._test_tta = mode
+        self.__dict__["_tta_net"] = None  # built on first use, never a submodule (no state-dict keys)
+
+    def _test_net(self) -> torch.nn.Module:
+        if self._test_tta == "none":
+            return self.net
+        net = self.__dict__.get("_tta_net")
+        if net is None or net.net is not self.net:
+            from ev2hands.model.tta import with_tta
+
+            net = with_tta(self.net, self._test_tta, self.hparams["camera"])
+            self.__dict__["_tta_net"] = net
+        return net.to(next(self.net.parameters()).device)
 
     def forward(self, events: torch.Tensor) -> dict[str, torch.Tensor]:
         """Network outputs for ``events`` (``(B,N,C)`` points or ``(B,2,H,W)`` LNES images)."""
@@ -188,7 +215,7 @@ class Ev2HandsModule(L.LightningModule):
             trainer.should_stop = True
 
     def _eval_step(self, stage: str, batch: dict[str, Any]) -> None:
-        outputs = self.net(batch["events"])
+        outputs = (self._test_net() if stage == "test" else self.net)(batch["events"])
         batch_size = int(batch["events"].shape[0])
         if (
             bool(batch.get("has_mano", torch.ones(1, dtype=torch.bool)).all())

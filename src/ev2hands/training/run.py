@@ -229,6 +229,7 @@ def train(cfg: DictConfig) -> dict[str, float]:
         if not loggers:  # a learning-rate monitor needs a logger (logger=none)
             callbacks = [c for c in callbacks if type(c).__name__ != "LearningRateMonitor"]
         trainer = instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
+        module.test_tta = str(cfg.get("tta") or "none")
         _write_json(output_dir / "run_info.json", _run_info(cfg, output_dir, prior, module))
         if cfg.get("train", True):
             trainer.fit(module, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
@@ -277,6 +278,7 @@ def _run_info(cfg: DictConfig, output_dir: Path, prior: TrainingPrior | None, mo
         "ckpt_path": cfg.get("ckpt_path"),
         "output_dir": str(output_dir),
         "prior_samples": prior.num_samples if prior is not None else 0,
+        "test_tta": str(cfg.get("tta") or "none"),
     }
 
 
@@ -293,6 +295,7 @@ def write_run_files(output_dir: Path, module: Any, prior: TrainingPrior | None) 
         ).items():
             metrics[f"baseline/{key}"] = float(value)
     metrics["test/num_windows"] = float(len(predictions["gt_joints"]))
+    metrics["test/tta_mirror"] = float(getattr(module, "test_tta", "none") == "mirror")
     _write_json(output_dir / "metrics.json", {k: _json_float(v) for k, v in sorted(metrics.items())})
     _write_npz(output_dir / "test_predictions.npz", predictions)
     if len(predictions["gt_joints"]):
@@ -424,6 +427,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
 
     checkpoint_path = Path(str(cfg.ckpt_path))
     module, datamodule = checkpoint_module_and_data(cfg)
+    module.test_tta = str(cfg.get("tta") or "none")
     output_dir = Path(cfg.output_dir) if cfg.get("output_dir") else checkpoint_path.parent.parent / "eval"
     output_dir.mkdir(parents=True, exist_ok=True)
     loggers = _instantiate_dict(cfg.get("logger"), "logger")
