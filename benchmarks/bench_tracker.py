@@ -1,14 +1,15 @@
 """Tracker speed (windows/s, real-time factor, latency, share of each stage) and presence false positives.
 
 Run: ``.venv/bin/python benchmarks/bench_tracker.py [--seconds 0.2] [--sizes null small paper] [--batch 64]
-[--device cpu]`` and ``... --real [--ckpt CKPT]`` for the shared real recordings (either mode with ``--tta
-mirror``: the mirror test-time augmentation)
-(``$EV2HANDS_REAL_EVENTS_DIR``, default ``../shared/real_events``; skipped with a message when absent):
+[--device cpu]`` and ``... --real [--ckpt CKPT]`` for the shared real recordings
+(``$EV2HANDS_REAL_EVENTS_DIR``, default ``../shared/real_events``; skipped with a message when absent;
+either mode with ``--tta mirror``: the mirror test-time augmentation):
 four without hands and the EDAT24 DAVIS240C one-hand recording (read with ``flip_y=True``). Per
 recording: the share of valid steps with at least one hand present and with both present, the label-free
 density lift of the present hands' boxes and the constant median-pose prediction's
-(``ev2hands.predict.agreement``), and the wild share. ``--ckpt`` defaults to the shipped pretrained model
-(``ev2hands.pretrained_checkpoint()``), else an untrained net.
+(``ev2hands.predict.agreement``), the wild share, and the median share of a valid window's points that the
+segmentation labels background (what the network makes of the events, whatever presence says). ``--ckpt``
+defaults to the shipped pretrained model (``ev2hands.pretrained_checkpoint()``), else an untrained net.
 
 Throughput: a synthetic stream (two moving blobs + background, 3,000 events/ms on 346×260) written as an
 ``.h5`` file is tracked end to end with ``track_recording`` (lazy reading, 2 ms windows every 1 ms with the
@@ -141,6 +142,23 @@ def _pct(mask: np.ndarray, valid: np.ndarray) -> float:
     return 100.0 * float(mask[valid].mean()) if valid.any() else float("nan")
 
 
+class SegmentationShare:
+    """Wraps the tracker's network and keeps, per valid window, the share of its points the segmentation calls
+    background (class 0): what the network makes of the events, hand or not, whatever presence says."""
+
+    def __init__(self, net):
+        self.net, self.in_channels, self.shares = net, getattr(net, "in_channels", None), []
+
+    def __call__(self, points):
+        out = self.net(points)
+        if "seg_logits" in out:
+            self.shares.append((out["seg_logits"].argmax(-1) == 0).float().mean(1).cpu().numpy())
+        return out
+
+    def median(self) -> float:
+        return float(np.median(np.concatenate(self.shares))) if self.shares else float("nan")
+
+
 def real_recordings(ckpt: str | None, device: str, batch: int, out: Path, tta: str = "none") -> list[dict]:
     """Track each shared real recording; presence shares, agreement and speed per recording."""
     from ev2hands.predict import Tracker, track_recording
@@ -155,6 +173,7 @@ def real_recordings(ckpt: str | None, device: str, batch: int, out: Path, tta: s
             tr = Tracker.from_checkpoint(ckpt, map_location=device, batch_size=batch, tta=tta)
         else:
             tr = make_tracker("small", batch, device, seed=0, tta=tta)
+        seg = tr.net = SegmentationShare(tr.net)
         res = track_recording(
             rec, output_dir=out / folder, tracker=tr, video=None, progress=False, read_options=read_options
         )
@@ -170,6 +189,7 @@ def real_recordings(ckpt: str | None, device: str, batch: int, out: Path, tta: s
                 "any_hand_pct": _pct(present.any(1), valid),
                 "both_hands_pct": _pct(present.all(1), valid),
                 **{key: _or_nan(a.get(name)) for key, name in AGREEMENT_COLUMNS},
+                "background_share": seg.median(),
                 "windows_per_s": res.windows_per_s,
                 "dropped_events": res.num_dropped_events,
                 "intrinsics": res.intrinsics,
@@ -187,14 +207,15 @@ def real_table(rows: list[dict]) -> str:
     """The rows as a Markdown table (docs/benchmarks.md)."""
     lines = [
         "| recording | hands | valid steps | ≥ 1 hand present | both present | lift | constant lift | "
-        "lift / constant | wild | windows/s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "lift / constant | wild | background share | windows/s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['recording']} | {r['hands']} | {r['valid']:,} | {r['any_hand_pct']:.1f} % | "
             f"{r['both_hands_pct']:.1f} % | {r['lift']:.2f} | {r['constant_lift']:.2f} | "
-            f"{_ratio(r['lift_vs_constant'])} | {r['wild_pct']:.1f} % | {r['windows_per_s']:.0f} |"
+            f"{_ratio(r['lift_vs_constant'])} | {r['wild_pct']:.1f} % | {r['background_share']:.2f} | "
+            f"{r['windows_per_s']:.0f} |"
         )
     free = [r for r in rows if r["hands"] == 0]
     steps = sum(r["valid"] for r in free)
