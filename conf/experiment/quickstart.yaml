@@ -1,6 +1,6 @@
 # @package _global_
 # The CPU demo (make demo): EC + attention + L_seg at small size on the demo set, without the intersection
-# loss and the interhand terms, 2,000 steps or 14 minutes on 2 cores, whichever comes first, tested with the
+# loss and the interhand terms, 2,400 steps or 14 minutes on 2 cores, whichever comes first, tested with the
 # mirror test-time augmentation. A CPU-scale schedule (docs/training.md, "The CPU demo"):
 # * windows of 2,048 consecutive events (the official Ev2Hands-S windowing): 2 ms windows of a slow
 #   moment hold almost no hand events (a third of them < 100);
@@ -20,8 +20,9 @@
 #   val R-AUC 0.754 / RR-AUC 0.694 at step 700 against 0.617 / 0.567 at step 900 with both on, and a step is
 #   ~1.8x faster without the intersection loss; the price is Coll% (val 3.4 against 0.6), still below the
 #   paper's 6.7 (same section). ablation_ial and the study keep the paper's loss set.
-# * 2,000 steps and tta=mirror: the same clone's 1,400-step run tests at R-AUC 0.744 (mean pose 0.604), 2,000
-#   steps at 0.750, 2,000 steps with the mirror test-time augmentation at 0.755 (docs/training.md).
+# * 2,400 steps and tta=mirror: a fresh clone's 1,400-step run tests at R-AUC 0.744 (mean pose 0.604), 2,000
+#   steps at 0.750, 2,000 steps with the mirror test-time augmentation at 0.754 (+0.1495; val still rising,
+#   0.763 -> 0.773 from step 1,500 to 2,000), hence 2,400 (docs/training.md).
 #   Validation (model selection) runs the plain network; only the test stage averages each window with its
 #   mirror.
 defaults:
@@ -61,8 +62,8 @@ loss:
     interhand_joints: 0.0
     interhand_transl: 0.0
 trainer:
-  max_steps: 2000           # 9.7 min at 3.4 steps/s (2-core AMD EPYC); a slower machine is cut by max_time
-                            # (at 2 steps/s after ~1,700 steps, where the cosine is at ~10 % of its peak)
+  max_steps: 2400           # ~11.5 min at 3.5 steps/s (2-core AMD EPYC); a slower machine is cut by max_time
+                            # (at 2.5 steps/s after ~2,100 steps, where the cosine is at ~8 % of its peak)
   max_time: "00:00:14:00"   # make demo in <= 20 min with its data generation: stop, then test the best checkpoint
-  val_check_interval: 500
+  val_check_interval: 600
   limit_val_batches: 1.0

@@ -51,8 +51,8 @@ def test_preset_composes_and_instantiates(preset, compose_train, train_dataset, 
         assert cfg.augment.rotate_deg == 0 and cfg.augment.tilt_deg == 0 and cfg.augment.mirror_prob == 0.5
         assert cfg.augment.noise_fraction > 0
         assert cfg.trainer.max_time is None and cfg.trainer.max_steps == 12500
-    if preset == "quickstart":  # 2,000 steps within make demo's budget, tested with the mirror TTA
-        assert cfg.trainer.max_steps == 2000 and cfg.trainer.max_time == "00:00:14:00"
+    if preset == "quickstart":  # 2,400 steps within make demo's budget, tested with the mirror TTA
+        assert cfg.trainer.max_steps == 2400 and cfg.trainer.max_time == "00:00:14:00"
         assert cfg.tta == "mirror" and cfg.augment.mirror_prob == 0
     else:
         assert cfg.tta == "none"
