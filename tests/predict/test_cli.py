@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -42,6 +43,7 @@ def test_cli_run_with_a_camera_preset(tmp_path, monkeypatch, capsys) -> None:
     assert pred["meta"]["recording_camera"]["width"] == 240
     np.testing.assert_allclose(pred["meta"]["recording_camera"]["K"][0][0], 485.1701 * 180 / 260, rtol=1e-4)
     assert pred["meta"]["smoothing"]["method"] == "kalman"
+    assert pred["meta"]["tta"] == "none" and json.loads((out / "summary.json").read_text())["tta"] == "none"
     # the preset has no intrinsics: the CLI says, in one line, that they are guessed and how to give them
     guessed = [line for line in capsys.readouterr().out.splitlines() if "GUESSED" in line]
     assert len(guessed) == 1 and "240x180" in guessed[0] and "fx = fy = 335.9 px" in guessed[0]

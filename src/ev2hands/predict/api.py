@@ -65,6 +65,7 @@ class TrackOutputs:
     num_dropped_events: int = 0
     model: str = ""  # the checkpoint used: path and short sha256
     intrinsics: str = ""  # where the recording's intrinsics came from: config | file | guessed
+    tta: str = "none"  # test-time augmentation of the network: none | mirror
     recording_camera: dict[str, Any] = field(default_factory=dict)  # width, height, K of the recording
     agreement: dict[str, Any] = field(default_factory=dict)  # label-free agreement (predict.agreement)
 
@@ -402,6 +403,7 @@ def track_recording(
     out.num_dropped_events = meta["num_dropped_events"]
     out.model = checkpoint_label(ckpt_path) if ckpt_path is not None else "a given Tracker"
     out.intrinsics = intrinsics
+    out.tta = str(getattr(tracker, "tta", "none"))
     out.recording_camera = meta["recording_camera"]
     if agree is not None:
         out.agreement = agree.summary(arrays, tracker.training_camera, tracker.recording_camera or train_cam)
