@@ -160,7 +160,12 @@ def test_two_runs_started_apart_on_one_directory(tmp_path: Path, clean: Path) ->
     first = subprocess.Popen(
         [sys.executable, "-c", code, str(out)], cwd=root, stderr=subprocess.PIPE, text=True
     )
-    time.sleep(4.0)
+    # start the second run while the first holds the lock: once the first's temporary shard file exists
+    # (it exists only while a shard is written), whatever the machine's speed
+    deadline = time.monotonic() + 300
+    while not list(out.glob(".*.tmp")) and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert first.poll() is None, "the first run ended before it was seen writing: nothing to race against"
     second = subprocess.run([sys.executable, "-c", code, str(out)], cwd=root, capture_output=True, text=True)
     _, first_err = first.communicate(timeout=600)
     codes = sorted([first.returncode, second.returncode])

@@ -384,16 +384,24 @@ def test_tiny_end_to_end_every_action_and_both_hands(tmp_path) -> None:
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     man = json.loads((out / "manifest.json").read_text())
-    seen = set()
+    seen, with_events, there_total = set(), np.zeros(2, int), np.zeros(2, int)
     for entry in man["shards"]:
         with h5py.File(out / entry["file"]) as f:
-            eo = f["sequences/event_offset"][:]
-            labels = f["events/label"][:]
+            eo, go = f["sequences/event_offset"][:], f["sequences/gt_offset"][:]
+            labels, present = f["events/label"][:], f["gt/present"][:]
             for s, action in enumerate(f["sequences/action"][:]):
                 counts = np.bincount(labels[eo[s] : eo[s + 1]], minlength=3)
-                assert counts[1] > 0 and counts[2] > 0, (entry["file"], s, counts)
+                # the scene variety may leave a hand out of a sequence (it then makes no event) or pause it
+                # for the whole of a short clip (there, but still: no event either)
+                there = present[go[s] : go[s + 1]].any(0)
+                for hand in (0, 1):
+                    if not there[hand]:
+                        assert counts[1 + hand] == 0, (entry["file"], s, counts, there)
+                    with_events[hand] += int(there[hand] and counts[1 + hand] > 0)
+                there_total += there
                 seen.add(man["actions"][action])
     assert seen == set(man["actions"]) and len(seen) == 8
+    assert np.all(with_events >= 0.5 * there_total) and np.all(with_events > 0), (with_events, there_total)
     assert all(man["splits"][k] for k in ("train", "val", "test"))
 
 
