@@ -276,7 +276,6 @@ def main() -> int:
             else:
                 label = "UNTRAINED small Ev2HandsNet (seed 0): presence logits of random weights"
             print(f"network: {label}")
-            print(f"tta: {args.tta}")
             rows = real_recordings(ckpt, args.device, args.batch, tmp, args.tta)
             print(real_table(rows))
             print(f"load average at end: {load_average()}")

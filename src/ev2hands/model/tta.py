@@ -29,6 +29,8 @@ import torch
 from torch import Tensor, nn
 
 from ev2hands.hands.mirror import HandParamSpace, mirror_axis_angle
+from ev2hands.hands.rotations import axis_angle_to_matrix
+from ev2hands.model.hand_head import rot6d_to_matrix
 
 __all__ = ["TTA_MODES", "MirrorTTA", "mirror_input", "with_tta"]
 
@@ -53,6 +55,11 @@ def mirror_input(inputs: Tensor, width: int) -> Tensor:
     out = inputs.clone()
     out[..., 0] = -inputs[..., 0] - 2.0 / float(width)
     return out
+
+
+def _rotation_matrix(out: dict[str, Tensor]) -> Tensor:
+    """The global rotation matrices ``(B,2,3,3)`` of a network output (its ``rot6d`` when it has one)."""
+    return rot6d_to_matrix(out["rot6d"]) if "rot6d" in out else axis_angle_to_matrix(out["global_orient"])
 
 
 def _pose_mirror_map(source: HandParamSpace, target: HandParamSpace, width: int) -> tuple[Tensor, Tensor]:
@@ -105,17 +112,9 @@ class MirrorTTA(nn.Module):
     def mirrored_parameters(self, out: dict[str, Tensor]) -> dict[str, Tensor]:
         """The parameters of the mirror image of ``out``'s hands, each on the other side's model:
         ``matrix (B,2,3,3)``, ``hand_pose``, ``betas``, ``transl`` (slot ``h`` from slot ``1 − h``)."""
-        from ev2hands.hands.rotations import axis_angle_to_matrix
-
-        if "rot6d" in out:
-            from ev2hands.model.hand_head import rot6d_to_matrix
-
-            matrix = rot6d_to_matrix(out["rot6d"])
-        else:
-            matrix = axis_angle_to_matrix(out["global_orient"])
         flip = self.flip
         swap = [1, 0]
-        matrix = (flip[:, None] * matrix * flip[None, :])[:, swap]
+        matrix = (flip[:, None] * _rotation_matrix(out) * flip[None, :])[:, swap]
         betas = out["betas"][:, swap]
         pose = out["hand_pose"][:, swap]
         pose = torch.einsum("nhp,hpq->nhq", pose, self.pose_a) + self.pose_b
@@ -124,20 +123,12 @@ class MirrorTTA(nn.Module):
         return {"matrix": matrix, "hand_pose": pose, "betas": betas, "transl": transl}
 
     def forward(self, inputs: Tensor) -> dict[str, Tensor]:
-        from ev2hands.hands.rotations import axis_angle_to_matrix
-
         batch = inputs.shape[0]
         both = self.net(torch.cat([inputs, mirror_input(inputs, self.width)]))
         direct = {k: v[:batch] for k, v in both.items()}
         mirrored = {k: v[batch:] for k, v in both.items()}
         back = self.mirrored_parameters(mirrored)
-        if "rot6d" in direct:
-            from ev2hands.model.hand_head import rot6d_to_matrix
-
-            matrix = rot6d_to_matrix(direct["rot6d"])
-        else:
-            matrix = axis_angle_to_matrix(direct["global_orient"])
-        mean = 0.5 * (matrix + back["matrix"])
+        mean = 0.5 * (_rotation_matrix(direct) + back["matrix"])
         u, _, vh = torch.linalg.svd(mean)
         det = torch.linalg.det(u @ vh)
         fix = torch.ones_like(mean[..., 0])

@@ -362,7 +362,7 @@ def track_recording(
         "max_span_us": tracker.max_span_us,
         "max_event_age_us": tracker.max_event_age_us,
         "presence": [tracker.presence_off, tracker.presence_on],
-        "tta": getattr(tracker, "tta", "none"),
+        "tta": tracker.tta,
         "smoothing": asdict(tracker.smoothing),
         "hands": ["left", "right"],
         "num_dropped_events": tracker.mapping.num_dropped if tracker.mapping else 0,
@@ -403,7 +403,7 @@ def track_recording(
     out.num_dropped_events = meta["num_dropped_events"]
     out.model = checkpoint_label(ckpt_path) if ckpt_path is not None else "a given Tracker"
     out.intrinsics = intrinsics
-    out.tta = str(getattr(tracker, "tta", "none"))
+    out.tta = meta["tta"]
     out.recording_camera = meta["recording_camera"]
     if agree is not None:
         out.agreement = agree.summary(arrays, tracker.training_camera, tracker.recording_camera or train_cam)

@@ -169,13 +169,12 @@ class Ev2HandsModule(L.LightningModule):
     def _test_net(self) -> torch.nn.Module:
         if self._test_tta == "none":
             return self.net
-        net = self.__dict__.get("_tta_net")
-        if net is None or net.net is not self.net:
+        if self.__dict__["_tta_net"] is None:  # at the first test step, on the device the test runs on
             from ev2hands.model.tta import with_tta
 
-            net = with_tta(self.net, self._test_tta, self.hparams["camera"])
-            self.__dict__["_tta_net"] = net
-        return net.to(next(self.net.parameters()).device)
+            tta_net = with_tta(self.net, self._test_tta, self.hparams["camera"])
+            self.__dict__["_tta_net"] = tta_net.to(next(self.net.parameters()).device)
+        return self.__dict__["_tta_net"]
 
     def forward(self, events: torch.Tensor) -> dict[str, torch.Tensor]:
         """Network outputs for ``events`` (``(B,N,C)`` points or ``(B,2,H,W)`` LNES images)."""

@@ -278,7 +278,7 @@ def _run_info(cfg: DictConfig, output_dir: Path, prior: TrainingPrior | None, mo
         "ckpt_path": cfg.get("ckpt_path"),
         "output_dir": str(output_dir),
         "prior_samples": prior.num_samples if prior is not None else 0,
-        "test_tta": str(cfg.get("tta") or "none"),
+        "test_tta": module.test_tta,
     }
 
 
@@ -295,7 +295,7 @@ def write_run_files(output_dir: Path, module: Any, prior: TrainingPrior | None) 
         ).items():
             metrics[f"baseline/{key}"] = float(value)
     metrics["test/num_windows"] = float(len(predictions["gt_joints"]))
-    metrics["test/tta_mirror"] = float(getattr(module, "test_tta", "none") == "mirror")
+    metrics["test/tta_mirror"] = float(module.test_tta == "mirror")
     _write_json(output_dir / "metrics.json", {k: _json_float(v) for k, v in sorted(metrics.items())})
     _write_npz(output_dir / "test_predictions.npz", predictions)
     if len(predictions["gt_joints"]):
