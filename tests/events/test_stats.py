@@ -48,6 +48,22 @@ def test_required_keys_and_rates() -> None:
     assert st["window_2048_span_ms"] == pytest.approx(2048 / (2.0 * W * H) * 1e3, rel=0.03)
 
 
+def test_events_per_active_pixel_in_2048_events() -> None:
+    """What an event cloud's P + N sees: 512 pixels firing 4 times in every 2048 events → 4 (all busy); sparse
+    uniform noise → about 1; fewer than 2048 events → NaN."""
+    n = 4 * 2048
+    idx = np.arange(n)
+    st = event_statistics(_stream(idx % 512 % W, idx % 512 // W, idx * 10, np.ones(n, int)))
+    assert st["events_per_active_pixel_2048"] == pytest.approx(4.0)
+    assert st["events_in_busy_pixels_2048"] == 1.0
+    noise = event_statistics(_uniform_noise(2.0, 1.0))
+    assert noise["events_per_active_pixel_2048"] == pytest.approx(1.0, abs=0.03)
+    assert noise["events_in_busy_pixels_2048"] < 0.01
+    short = event_statistics(_stream(idx[:100] % W, np.zeros(100, int), idx[:100], np.ones(100, int)))
+    assert math.isnan(short["events_per_active_pixel_2048"])
+    assert math.isnan(short["events_in_busy_pixels_2048"])
+
+
 def test_isolated_fraction_matches_poisson() -> None:
     """Uniform noise: an event is isolated when its 3×3 neighbourhood has no other event in ±5 ms."""
     rate = 1.0

@@ -58,6 +58,8 @@ STAT_DOC: dict[str, tuple[str, str]] = {
     "window_2ms_p10": ("events per 2 ms window, p10", "{:.4g}"),
     "window_2ms_p90": ("events per 2 ms window, p90", "{:.4g}"),
     "window_2048_span_ms": ("time spanned by 2048 events, median (ms)", "{:.3g}"),
+    "events_per_active_pixel_2048": ("events per active pixel in 2048 events (EC's P + N)", "{:.3f}"),
+    "events_in_busy_pixels_2048": ("  share of events in pixels firing >= 3 times in them", "{:.3f}"),
     "on_fraction": ("ON fraction", "{:.3f}"),
     "active_pixels_2ms": ("share of pixels active in 2 ms, median", "{:.3g}"),
     "active_pixels_10ms": ("share of pixels active in 10 ms, median", "{:.3g}"),
@@ -211,8 +213,14 @@ def event_statistics(
     if n >= 2048:
         starts = np.arange(0, n - 2047, 2048)
         out["window_2048_span_ms"] = float(np.median(t[starts + 2047] - t[starts])) * 1e-3
+        whole = len(starts) * 2048  # consecutive 2048-event windows: the event cloud's P + N per pixel
+        _, per_pixel = np.unique((np.arange(whole) // 2048) * npix + pix[:whole], return_counts=True)
+        out["events_per_active_pixel_2048"] = whole / per_pixel.size
+        out["events_in_busy_pixels_2048"] = float(per_pixel[per_pixel >= 3].sum()) / whole
     else:
         out["window_2048_span_ms"] = float("nan")
+        out["events_per_active_pixel_2048"] = float("nan")
+        out["events_in_busy_pixels_2048"] = float("nan")
     # same-pixel successive events (t is sorted, so a stable sort by pixel keeps time order)
     order = np.argsort(pix, kind="stable")
     sp, st, spol = pix[order], t[order], p[order]
