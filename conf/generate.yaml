@@ -81,6 +81,8 @@ scene:
   distractors_max: 2
   distractor_probability: 0.6
   hand_free_distractor_speed_mps: 1.0   # a sequence without hands always has a distractor, this fast at most
+  small_object_probability: 0.0   # a row of small swinging balls or thin rods, label 0 (synth/render/scene.py)
+  small_object_speed_mps: 1.5
 
 sampling:
   max_px: 0.5

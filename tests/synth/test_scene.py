@@ -219,3 +219,33 @@ def test_scene_config_rejects_unknown_keys() -> None:
         SceneConfig.from_dict({"forearm_radius": 0.03})
     with pytest.raises(ValueError, match="background_kinds"):
         SceneConfig.from_dict({"background_kinds": ["plaid"]})
+
+
+def test_small_fast_objects_are_small_fast_background(motion, models) -> None:
+    """``small_object_probability=1``: extra hand-sized distractors (spheres ≤ 3.5 cm, rods ≤ 1 cm thick)
+    moving at most ``small_object_speed_mps``, labelled background; 0 leaves the scene as before."""
+    base = _scene(motion, models, seed=3, distractors_max=0)
+    assert base.distractors == []
+    speeds, kinds, visible = [], set(), 0
+    for seed in range(8):
+        scene = _scene(motion, models, seed=seed, distractors_max=0, small_object_probability=1.0,
+                       small_object_speed_mps=1.2)  # fmt: skip
+        assert 1 <= len(scene.distractors) <= 6
+        for d in scene.distractors:
+            assert sorted(d.radii)[1] <= 0.035  # a sphere's radius or a rod's thickness
+            kinds.add("sphere" if np.ptp(d.radii) == 0 else "rod")
+            speeds.append(2 * np.pi * d.freq_hz[0] * np.linalg.norm(d.amplitude))
+        t = np.linspace(0, 200_000, 41).round().astype(np.int64)
+        geo = scene.geometry(t)
+        centres = geo.distractor_vertices.mean(axis=2)  # (T, D, 3)
+        step = np.linalg.norm(np.diff(centres, axis=0), axis=-1).max() / 5e-3
+        assert step <= 1.2 * 1.001
+        render = scene.render(geo, 0)
+        for d in range(centres.shape[1]):
+            alone = rasterize(geo.distractor_vertices[0, d], scene._sphere_faces, scene.camera)
+            seen = alone.mask & np.isclose(render.depth, alone.depth, atol=1e-9)
+            assert np.all(render.label[seen] == 0)
+            visible += int(seen.sum())
+    assert kinds == {"sphere", "rod"} and max(speeds) > 0.3 and visible > 100
+    with pytest.raises(ValueError, match="small_object_probability"):
+        SceneConfig.from_dict({"small_object_probability": 1.5})

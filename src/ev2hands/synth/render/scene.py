@@ -15,6 +15,11 @@ rasterizer's per-face object ids (0 background/forearm/distractor, 1 left hand, 
   sinusoidal paths; they create background events (label 0). A sequence without hands always has at least
   one, moving at up to ``hand_free_distractor_speed_mps`` (a passing arm or person), so its windows hold
   events.
+* **Small fast objects** (``small_object_probability``, off by default): a row of 2–6 small spheres (radius
+  1.2–3.5 cm, like the balls of a Newton's cradle or thrown balls) swinging together, or 1–3 thin rods
+  (radius 0.4–1 cm, 10–40 cm long: strings, poles, tool handles), 0.5–1.4 m from the camera, at up to
+  ``small_object_speed_mps``. Label 0: hand-sized moving shapes that are not hands, so presence and the
+  segmentation cannot take "a small moving thing with many edges" for a hand.
 """
 
 from __future__ import annotations
@@ -59,6 +64,10 @@ class SceneConfig:
     distractor_probability: float = 0.6
     distractor_max_speed_mps: float = 0.3
     hand_free_distractor_speed_mps: float = 1.0
+    small_object_probability: float = 0.0
+    """Chance that a sequence also holds small fast objects (module docstring); 0 draws nothing, so the
+    scenes of earlier datasets are unchanged."""
+    small_object_speed_mps: float = 1.5
     optical_blur_px: float = 0.0
     """σ (px) of a Gaussian lens blur applied to every rendered sub-frame before the colour filter; 0 = off
     (the default). The rasterizer samples pixel centres, so without it an edge switches a pixel within one
@@ -83,6 +92,11 @@ class SceneConfig:
             raise ValueError(f"scene.background_kinds: unknown kinds {bad}; valid: {PROCEDURAL_KINDS}")
         if not (np.isfinite(cfg.optical_blur_px) and 0.0 <= cfg.optical_blur_px <= 10.0):
             raise ValueError(f"scene.optical_blur_px must be in [0, 10] px, got {cfg.optical_blur_px}")
+        if not 0.0 <= cfg.small_object_probability <= 1.0 or cfg.small_object_speed_mps <= 0:
+            raise ValueError(
+                "scene: small_object_probability must be in [0, 1] and small_object_speed_mps > 0, got "
+                f"{cfg.small_object_probability} and {cfg.small_object_speed_mps}"
+            )
         if cfg.vertex_noise_std_m < 0 or cfg.forearm_radius_m <= 0 or cfg.num_lights < 0:
             raise ValueError(
                 "scene: vertex_noise_std_m ≥ 0, forearm_radius_m > 0 and num_lights ≥ 0 required"
@@ -260,6 +274,8 @@ class Scene:
         if config.distractors_max > 0 and (rng.uniform() < config.distractor_probability or hand_free):
             for _ in range(int(rng.integers(1, config.distractors_max + 1))):
                 self.distractors.append(self._random_distractor(rng, speed))
+        if config.small_object_probability > 0 and rng.uniform() < config.small_object_probability:
+            self.distractors.extend(self._small_objects(rng, config.small_object_speed_mps))
         self._face_cache: dict[tuple[bool, bool], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     # -- construction helpers ------------------------------------------------------------------------------
@@ -311,6 +327,40 @@ class Scene:
             phase=rng.uniform(0, 2 * np.pi, size=3),
             albedo=rng.uniform(0.05, 0.6, size=3),
         )
+
+    @staticmethod
+    def _small_objects(rng: np.random.Generator, max_speed_mps: float) -> list[_Distractor]:
+        """A swinging row of small spheres or a few thin rods (module docstring), all on one path shape."""
+        freq = np.full(3, rng.uniform(0.5, 2.5))
+        direction = rng.normal(size=3) * np.array([1.0, 1.0, 0.4])
+        direction /= max(np.linalg.norm(direction), 1e-9)
+        amplitude = direction * min(rng.uniform(0.3, 1.0) * max_speed_mps / (2 * np.pi * freq[0]), 0.25)
+        centre = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.2, 0.2), rng.uniform(0.5, 1.4)])
+        phase = rng.uniform(0, 2 * np.pi)
+        albedo = rng.uniform(0.05, 0.9, size=3)
+        out = []
+        if rng.uniform() < 0.5:
+            count, radius = int(rng.integers(2, 7)), rng.uniform(0.012, 0.035)
+            row = rng.normal(size=3) * np.array([1.0, 0.3, 0.2])
+            row /= max(np.linalg.norm(row), 1e-9)
+            lag = rng.uniform(0.0, 0.6)  # phase step along the row: a wave, or all together
+            for i in range(count):
+                out.append(_Distractor(
+                    radii=np.full(3, radius), rotation=np.eye(3),
+                    centre=centre + (i - (count - 1) / 2) * 2.05 * radius * row, amplitude=amplitude,
+                    freq_hz=freq, phase=np.full(3, phase + i * lag), albedo=albedo,
+                ))  # fmt: skip
+        else:
+            for _ in range(int(rng.integers(1, 4))):
+                thick = rng.uniform(0.004, 0.01)
+                out.append(_Distractor(
+                    radii=np.array([thick, rng.uniform(0.05, 0.2), thick]),
+                    rotation=rotvec_to_matrix(rng.normal(0, 1.0, size=3)),
+                    centre=centre + rng.uniform(-0.12, 0.12, size=3) * np.array([1.0, 1.0, 0.3]),
+                    amplitude=amplitude, freq_hz=freq, phase=np.full(3, phase + rng.uniform(0, 1.0)),
+                    albedo=albedo,
+                ))  # fmt: skip
+        return out
 
     # -- geometry ------------------------------------------------------------------------------------------
     def geometry(self, t_us: np.ndarray) -> FrameGeometry:
