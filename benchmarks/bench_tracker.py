@@ -3,7 +3,8 @@
 Run: ``.venv/bin/python benchmarks/bench_tracker.py [--seconds 0.2] [--sizes null small paper] [--batch 64]
 [--device cpu]`` and ``... --real [--ckpt CKPT]`` for the shared real recordings
 (``$EV2HANDS_REAL_EVENTS_DIR``, default ``../shared/real_events``; skipped with a message when absent;
-either mode with ``--tta mirror``: the mirror test-time augmentation):
+either mode with ``--tta mirror``: the mirror test-time augmentation; ``--real --counts normalized`` feeds
+the event cloud's P/N channels normalised whatever the network trained on, a diagnostic of the count cue):
 four without hands and the EDAT24 DAVIS240C one-hand recording (read with ``flip_y=True``). Per
 recording: the share of valid steps with at least one hand present and with both present, the label-free
 density lift of the present hands' boxes and the constant median-pose prediction's
@@ -159,8 +160,13 @@ class SegmentationShare:
         return float(np.median(np.concatenate(self.shares))) if self.shares else float("nan")
 
 
-def real_recordings(ckpt: str | None, device: str, batch: int, out: Path, tta: str = "none") -> list[dict]:
-    """Track each shared real recording; presence shares, agreement and speed per recording."""
+def real_recordings(
+    ckpt: str | None, device: str, batch: int, out: Path, tta: str = "none", counts: str | None = None
+) -> list[dict]:
+    """Track each shared real recording; presence shares, agreement and speed per recording.
+
+    ``counts`` overrides the event cloud's P/N channels (``"raw"``/``"normalized"``) whatever the network
+    was trained on: a diagnostic of what the network makes of the same windows without the count cue."""
     from ev2hands.predict import Tracker, track_recording
 
     rows = []
@@ -173,6 +179,8 @@ def real_recordings(ckpt: str | None, device: str, batch: int, out: Path, tta: s
             tr = Tracker.from_checkpoint(ckpt, map_location=device, batch_size=batch, tta=tta)
         else:
             tr = make_tracker("small", batch, device, seed=0, tta=tta)
+        if counts is not None:
+            tr.counts = counts
         seg = tr.net = SegmentationShare(tr.net)
         res = track_recording(
             rec, output_dir=out / folder, tracker=tr, video=None, progress=False, read_options=read_options
@@ -242,6 +250,12 @@ def main() -> int:
         "--tta", default="none", choices=["none", "mirror"], help="mirror test-time augmentation (not null)"
     )
     parser.add_argument(
+        "--counts",
+        default=None,
+        choices=["raw", "normalized"],
+        help="--real diagnostic: feed the event cloud's P/N as these, not as the network was trained",
+    )
+    parser.add_argument(
         "--ckpt",
         default=None,
         help="checkpoint for --real (default: the shipped model, else an untrained net)",
@@ -276,7 +290,9 @@ def main() -> int:
             else:
                 label = "UNTRAINED small Ev2HandsNet (seed 0): presence logits of random weights"
             print(f"network: {label}")
-            rows = real_recordings(ckpt, args.device, args.batch, tmp, args.tta)
+            if args.counts:
+                print(f"event-cloud counts forced to {args.counts!r} (diagnostic)")
+            rows = real_recordings(ckpt, args.device, args.batch, tmp, args.tta, args.counts)
             print(real_table(rows))
             print(f"load average at end: {load_average()}")
             return 0

@@ -141,6 +141,23 @@ def test_other_representations_run(name: str) -> None:
     assert sum(len(b) for b in out) == len(window_bounds(s.t)[2]) and np.isfinite(out[0].joints).all()
 
 
+def test_the_event_clouds_count_channels_follow_the_representation() -> None:
+    """``counts="raw"`` feeds each pixel's P/N event counts, ``"normalized"`` its ON/OFF fractions
+    (P + N = 1), as the network was trained (a checkpoint's ``representation.counts``)."""
+    s = make_stream(duration_us=8_000, rate_per_ms=3000)
+    seen = {}
+    for counts in ("raw", "normalized"):
+        net = FakeNet()
+        inputs = []
+        forward = net.forward
+        net.forward = lambda points, forward=forward, inputs=inputs: inputs.append(points) or forward(points)
+        tr = Tracker(net, {**EC, "counts": counts}, batch_size=4)
+        list(tr.run_batches(s))
+        seen[counts] = torch.cat(inputs)[..., 3:5].sum(-1)
+    assert seen["raw"].max() >= 2  # some pixel fires more than once in a window
+    torch.testing.assert_close(seen["normalized"], torch.ones_like(seen["normalized"]))
+
+
 def test_network_of_another_representation_is_refused() -> None:
     with pytest.raises(ValueError, match="another representation"):
         Tracker(FakeNet(in_channels=4), EC)
