@@ -12,8 +12,12 @@
 # Unlike the quickstart: the wide size=quick mix with 4x its training clips (size=pretrain: pose prior, single
 # hands, hand-free clips, views and distances: presence learns "no hand"), the mirror and the raw-event noise
 # of the default augmentation but no camera roll or tilt (see augment below) and 12,500 steps with no time
-# limit. How the shipped model was actually trained, piece by piece: docs/pretrained.md (its last piece: 4,000
-# more steps from step 12,500 on a second, disjoint size=pretrain set, seed=5, trainer.max_steps=16500).
+# limit. How the shipped model was actually trained, piece by piece: docs/pretrained.md (piece 5: 4,000 more
+# steps from step 12,500 on a second, disjoint size=pretrain set, seed=5, trainer.max_steps=16500; pieces 7
+# and 9: init_from the previous piece with representation.counts=normalized, 4,000 steps each on the seed-0
+# and seed-5 sets). Counts stay `raw` here because pieces 1-5 were trained so; raw counts taught the network
+# that a slow real hand (pixels firing many times per window) is background, so a new run should add
+# representation.counts=normalized from its first piece (docs/sim_to_real.md, "Events per pixel in a window").
 # Like the quickstart since 2026-12-20: no intersection loss and no interhand terms (docs/training.md,
 # "What the CPU demo learns from the switches": with both off val R-AUC 0.754 against 0.617 at 700 / 900
 # steps, and the step is ~1.8x faster without the intersection loss).

@@ -22,12 +22,11 @@ HAND_FREE = (
     ("prophesee_gen4_evt3_driving", "evt3_sample.raw"),
 )
 GOALS_UNMET = (
-    "The shipped model (pretrain_cpu, five pieces to step 16,000, synthetic data only; docs/pretrained.md) "
-    "on these recordings: a hand present in 75.6 % of the hand-free recordings' valid steps (Newton's cradle "
-    "100 %, DVXplorer person 76.3 %); on EDAT24 one hand present at 9.0 %, both at 0.2 %, lift 1.09x the "
-    "constant's, 0.0 % wild; its segmentation calls a median 100 % of the EDAT24 points background "
-    "(benchmarks/bench_views.py: the same on synthetic top-down views). Strict: a model meeting issue 17's "
-    "goals turns this into a failure; remove the mark then."
+    "The shipped model (pretrain_cpu, six pieces, normalised counts since piece 7, synthetic data only; "
+    "docs/pretrained.md) on these recordings: a hand present in 71.6 % of the hand-free recordings' valid "
+    "steps (Newton's cradle 100 %, DVXplorer person 67.3 %); on EDAT24 one hand present at 29.6 %, both at "
+    "1.1 %, lift 1.09x the constant's, 0.0 % wild; its segmentation calls a median 65 % of the EDAT24 points "
+    "background. Strict: a model meeting issue 17's goals turns this into a failure; remove the mark then."
 )
 
 
