@@ -223,9 +223,16 @@ def test_scene_config_rejects_unknown_keys() -> None:
 
 def test_small_fast_objects_are_small_fast_background(motion, models) -> None:
     """``small_object_probability=1``: extra hand-sized distractors (spheres ≤ 3.5 cm, rods ≤ 1 cm thick)
-    moving at most ``small_object_speed_mps``, labelled background; 0 leaves the scene as before."""
-    base = _scene(motion, models, seed=3, distractors_max=0)
-    assert base.distractors == []
+    moving at most ``small_object_speed_mps``, labelled background. They are drawn after everything else,
+    so the background and the ordinary distractors of a seed are the same with them as without."""
+    common = {"distractors_max": 2, "distractor_probability": 1.0}
+    base = _scene(motion, models, seed=3, **common)
+    more = _scene(motion, models, seed=3, small_object_probability=1.0, **common)
+    np.testing.assert_array_equal(base.background, more.background)
+    assert len(more.distractors) > len(base.distractors) >= 1
+    for a, b in zip(base.distractors, more.distractors):
+        np.testing.assert_array_equal(a.radii, b.radii)
+        np.testing.assert_array_equal(a.centre, b.centre)
     speeds, kinds, visible = [], set(), 0
     for seed in range(8):
         scene = _scene(motion, models, seed=seed, distractors_max=0, small_object_probability=1.0,
